@@ -1,0 +1,120 @@
+"""visservo: visual-servo tracking of a unicycle under a fixed, uncalibrated ceiling camera.
+
+Subcommands: run (a headless simulation writing data and figures), presets, serve (the
+live web demonstrator).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from visservo import config
+from visservo.config import ConfigError
+
+EXIT_BAD_INPUT = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, status 2 (argparse prints usage first)
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _add_config_args(p: argparse.ArgumentParser, default_preset: str | None) -> None:
+    p.add_argument("--preset", default=default_preset,
+                   help=f"a shipped preset ({', '.join(config.preset_names())}); "
+                        f"default {default_preset}")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="a TOML file with [camera] [controller] [reference] [robot] [sim] "
+                        "tables; its values override the preset's")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="SECTION.KEY=VALUE",
+                   help="override one value, e.g. --set camera.d=0.25 (repeatable)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="visservo", description=__doc__,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="run a simulation headless and write run.csv, "
+                                     "summary.json and figures",
+                         formatter_class=argparse.RawDescriptionHelpFormatter,
+                         epilog="configuration keys:\n" + config.describe_keys())
+    _add_config_args(run, "paper")
+    run.add_argument("--duration", type=str, metavar="S",
+                     help="simulated time in seconds (overrides sim.duration)")
+    run.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    run.add_argument("--no-figures", action="store_true", help="write only run.csv and summary.json")
+
+    sub.add_parser("presets", help="list the shipped presets")
+
+    serve = sub.add_parser("serve", help="start the live web demonstrator (viser)")
+    _add_config_args(serve, "figure8")
+    serve.add_argument("--host", default="127.0.0.1",
+                       help="interface to bind (default 127.0.0.1, this machine only)")
+    serve.add_argument("--port", type=int, default=8080, help="port (default 8080)")
+    serve.add_argument("--headless", action="store_true",
+                       help="run the app's loop without a browser and print frame statistics")
+    serve.add_argument("--duration", type=str, metavar="S",
+                       help="with --headless: wall-clock seconds to run (default 5)")
+    return parser
+
+
+def _overrides(args: argparse.Namespace) -> list[str]:
+    extra = list(args.overrides)
+    if getattr(args, "duration", None) is not None and args.command == "run":
+        extra.append(f"sim.duration={args.duration}")
+    return extra
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from visservo.report import write_all
+    from visservo.simulate import simulate
+
+    cfg = config.load(args.preset, args.config, _overrides(args))
+    res = simulate(cfg)
+    s = write_all(res, Path(args.out), figures=not args.no_figures)
+    settle = s["settle_time"]
+    line = (f"{args.preset or 'config'}: {s['duration']:g} s simulated, final |e| = "
+            f"{s['final_e_norm']:.3g}, |e| < {s['settle_threshold']:g} after "
+            f"{'never' if settle is None else f'{settle:.2f} s'}")
+    if "final_world_distance" in s:
+        line += (f", world distance {100 * s['final_world_distance']:.2f} cm, heading "
+                 f"{abs(s['final_heading_error']) * 57.29578:.2f} deg")
+    print(line)
+    print(f"wrote {args.out}/run.csv, summary.json" + ("" if args.no_figures else " and figures"))
+    if res.status != "ok":
+        print(f"visservo: warning: {res.message}", file=sys.stderr)
+    return 0
+
+
+def cmd_presets(args: argparse.Namespace) -> int:
+    for name in config.preset_names():
+        print(f"{name:10s} {config.preset_description(name)}")
+    return 0
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    from app.server import serve_main
+
+    return serve_main(args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    handler = {"run": cmd_run, "presets": cmd_presets, "serve": cmd_serve}[args.command]
+    try:
+        return handler(args)
+    except ConfigError as exc:
+        print(f"visservo: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"visservo: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "),
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,166 @@
+"""Scalar numerical kernels: camera (1), chained coordinates, error system (13)/(14), law (15).
+
+Every function here is a pure function of floats (and small float arrays), compiled
+with numba so that the same source serves the readable Python loop and the fast one.
+Frames: ``X, Y`` world metres; ``m`` normalised image coordinates (right-handed image
+frame); ``x`` the image-frame chained coordinates of model.md §2.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+jit = njit(cache=True)
+
+# switch kinds for s(e1) in (15)
+SGN, SAT, TANH = 0, 1, 2
+# reference kinds
+REF_CONSTANT, REF_CIRCLE, REF_FIGURE8 = 0, 1, 2
+# simulation modes
+MODE_ERROR, MODE_PHYSICAL = 0, 1
+
+# Layout of the observation array handed to a control law: only what the camera,
+# the angle sensor and the reference image sequence give (never d, never nu_d).
+OBS_T, OBS_E1, OBS_E2, OBS_E3, OBS_XD1, OBS_XD2, OBS_XD3, OBS_WD = range(8)
+OBS_M1, OBS_M2, OBS_MD1, OBS_MD2, OBS_THETA, OBS_THETAD = range(8, 14)
+N_OBS = 14
+
+# Camera parameter array: alpha1, alpha2, theta0, px, py, oc1, oc2, cos theta0, sin theta0
+CAM_A1, CAM_A2, CAM_TH0, CAM_PX, CAM_PY, CAM_OC1, CAM_OC2, CAM_C0, CAM_S0 = range(9)
+N_CAM = 9
+
+# State vector layout (length 9). Physical mode: X, Y, theta in 0..2.
+# Error mode: e1, e2, e3, xd1, xd2, xd3 in 0..5. Both: controller state z0, z1 and
+# the reference phase s (seconds of reference time) at 6, 7, 8.
+Y_Z0, Y_Z1, Y_S = 6, 7, 8
+N_Y = 9
+
+
+@jit
+def rot(a: float, x: float, y: float) -> tuple[float, float]:
+    """R(a) [x, y] with R(a) = [[cos a, sin a], [-sin a, cos a]] (eq. 2)."""
+    c, s = math.cos(a), math.sin(a)
+    return c * x + s * y, -s * x + c * y
+
+
+@jit
+def world_to_image(X: float, Y: float, cam: np.ndarray) -> tuple[float, float]:
+    """Eq. (1): m = diag(a1, a2) R(theta0) ([X, Y] - [px, py]) + Oc."""
+    dx, dy = X - cam[CAM_PX], Y - cam[CAM_PY]
+    c, s = cam[CAM_C0], cam[CAM_S0]
+    u, v = c * dx + s * dy, -s * dx + c * dy
+    return cam[CAM_A1] * u + cam[CAM_OC1], cam[CAM_A2] * v + cam[CAM_OC2]
+
+
+@jit
+def image_to_world(m1: float, m2: float, cam: np.ndarray) -> tuple[float, float]:
+    """Inverse of eq. (1)."""
+    u = (m1 - cam[CAM_OC1]) / cam[CAM_A1]
+    v = (m2 - cam[CAM_OC2]) / cam[CAM_A2]
+    dx, dy = rot(-cam[CAM_TH0], u, v)
+    return dx + cam[CAM_PX], dy + cam[CAM_PY]
+
+
+@jit
+def chained(m1: float, m2: float, theta: float, theta0: float) -> tuple[float, float, float]:
+    """x = -R(theta - theta0) m, x3 = theta - theta0 (eq. 11 with its sign corrected)."""
+    phi = theta - theta0
+    a, b = rot(phi, m1, m2)
+    return -a, -b, phi
+
+
+@jit
+def unchained(x1: float, x2: float, x3: float) -> tuple[float, float]:
+    """Image coordinates m from chained ones: m = -R(x3)^T x."""
+    a, b = rot(-x3, x1, x2)
+    return -a, -b
+
+
+@jit
+def switch(e1: float, kind: int, eps: float) -> float:
+    """s(e1) in (15): sgn (the paper), sat(e1/eps) or tanh(e1/eps)."""
+    if kind == SGN:
+        if e1 > 0.0:
+            return 1.0
+        if e1 < 0.0:
+            return -1.0
+        return 0.0
+    if kind == SAT:
+        r = e1 / eps
+        return min(1.0, max(-1.0, r))
+    return math.tanh(e1 / eps)
+
+
+# Paper law parameter array: k1, k2, Vd, switch kind, eps
+PAPER_K1, PAPER_K2, PAPER_VD, PAPER_SW, PAPER_EPS = range(5)
+
+
+@jit
+def paper_law(obs: np.ndarray, z0: float, z1: float, prm: np.ndarray):
+    """The dynamic controller (15). z0 = p; z1 unused.
+
+    p' = -k2 p - e3 + e2 xd1 - e1 xd2,  omega = omega_d + p,  nu = k1 e1 + Vd s(e1).
+    Returns (nu, omega, p', 0).
+    """
+    e1, e2, e3 = obs[OBS_E1], obs[OBS_E2], obs[OBS_E3]
+    p = z0
+    p_dot = -prm[PAPER_K2] * p - e3 + e2 * obs[OBS_XD1] - e1 * obs[OBS_XD2]
+    omega = obs[OBS_WD] + p
+    nu = prm[PAPER_K1] * e1 + prm[PAPER_VD] * switch(e1, int(prm[PAPER_SW]), prm[PAPER_EPS])
+    return nu, omega, p_dot, 0.0
+
+
+@jit
+def error_rhs(e1, e2, e3, xd1, xd2, nu, omega, nu_d, omega_d, d):
+    """Error system (14) and the reference's chained kinematics (13), corrected.
+
+    Returns (e1', e2', e3', xd1', xd2', xd3').
+    """
+    de1 = -d * (nu - nu_d) + e2 * omega + xd2 * (omega - omega_d)
+    de2 = -e1 * omega - xd1 * (omega - omega_d)
+    de3 = omega - omega_d
+    dxd1 = -d * nu_d + xd2 * omega_d  # (13): the paper prints x2 for xd2
+    dxd2 = -xd1 * omega_d
+    return de1, de2, de3, dxd1, dxd2, omega_d
+
+
+@jit
+def figure8_heading(dX: float, dY: float) -> float:
+    """Continuous heading along the lemniscate: its range is centred on -pi/2."""
+    return math.atan2(dX, -dY) - 0.5 * math.pi
+
+
+@jit
+def reference_sample(kind: int, prm: np.ndarray, s: float):
+    """World pose and per-unit-phase velocities of a reference at phase s.
+
+    constant: prm = X0, Y0, theta0, v, omega (an arc or a line from a start pose)
+    circle:   prm = cx, cy, R, v, phase0 (counter-clockwise)
+    figure8:  prm = cx, cy, ax, ay, period; X = cx + ax sin(W s), Y = cy + ay sin(2 W s)
+    Returns (X, Y, theta, v, omega), theta continuous in s.
+    """
+    if kind == REF_CONSTANT:
+        x0, y0, th0, v, w = prm[0], prm[1], prm[2], prm[3], prm[4]
+        th = th0 + w * s
+        if abs(w) < 1e-12:
+            return x0 + v * s * math.cos(th0), y0 + v * s * math.sin(th0), th, v, w
+        r = v / w
+        return (x0 + r * (math.sin(th) - math.sin(th0)),
+                y0 - r * (math.cos(th) - math.cos(th0)), th, v, w)
+    if kind == REF_CIRCLE:
+        cx, cy, rad, v, ph0 = prm[0], prm[1], prm[2], prm[3], prm[4]
+        w = v / rad
+        ph = ph0 + w * s
+        return cx + rad * math.cos(ph), cy + rad * math.sin(ph), ph + 0.5 * math.pi, v, w
+    cx, cy, ax, ay, period = prm[0], prm[1], prm[2], prm[3], prm[4]
+    W = 2.0 * math.pi / period
+    c1, s1 = math.cos(W * s), math.sin(W * s)
+    c2, s2 = 2.0 * c1 * c1 - 1.0, 2.0 * s1 * c1
+    dX, dY = ax * W * c1, 2.0 * ay * W * c2
+    ddX, ddY = -ax * W * W * s1, -4.0 * ay * W * W * s2
+    v = math.sqrt(dX * dX + dY * dY)
+    w = (dX * ddY - dY * ddX) / (v * v)
+    return cx + ax * s1, cy + ay * s2, figure8_heading(dX, dY), v, w

@@ -1,0 +1,206 @@
+"""The fixed-step RK4 loop shared by both simulation modes (numba-compiled).
+
+One source, two uses: ``run_loop`` compiled for numba control laws (the fast path), and
+``run_loop.py_func`` for control laws written in plain Python. A control law is any
+function ``law(obs, z0, z1, params) -> (nu, omega, z0', z1')``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from visservo.kernels import (
+    CAM_TH0,
+    MODE_PHYSICAL,
+    N_OBS,
+    N_Y,
+    OBS_E1,
+    OBS_E2,
+    OBS_E3,
+    OBS_M1,
+    OBS_M2,
+    OBS_MD1,
+    OBS_MD2,
+    OBS_T,
+    OBS_THETA,
+    OBS_THETAD,
+    OBS_WD,
+    OBS_XD1,
+    OBS_XD2,
+    OBS_XD3,
+    Y_S,
+    Y_Z0,
+    Y_Z1,
+    chained,
+    error_rhs,
+    jit,
+    reference_sample,
+    unchained,
+    world_to_image,
+)
+
+# Columns of the recorded array, in order.
+COLUMNS = (
+    "t", "X", "Y", "theta", "Xd", "Yd", "thetad",
+    "e1", "e2", "e3", "p", "z1", "v", "omega",
+    "x1", "x2", "x3", "xd1", "xd2", "xd3",
+    "m1", "m2", "md1", "md2", "nud", "omegad",
+)
+N_COL = len(COLUMNS)
+# Truth array filled by observe(): what the simulation knows and the controller does not.
+TR_X, TR_Y, TR_TH, TR_XD, TR_YD, TR_THD, TR_NUD, TR_X1, TR_X2, TR_X3 = range(10)
+N_TRUTH = 10
+
+STATUS_OK, STATUS_DIVERGED = 0, 1
+DIVERGENCE_LIMIT = 1e6
+
+
+@jit
+def observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth):
+    """Fill obs (the controller's inputs) and truth from the state y at time t."""
+    Xd, Yd, thd, vs, ws = reference_sample(ref_kind, ref, y[Y_S])
+    nu_d, omega_d = rate * vs, rate * ws
+    if mode == MODE_PHYSICAL:
+        X, Y, th = y[0], y[1], y[2]
+        m1, m2 = world_to_image(X, Y, cam)
+        md1, md2 = world_to_image(Xd, Yd, cam)
+        x1, x2, x3 = chained(m1, m2, th, theta0_known)
+        xd1, xd2, xd3 = chained(md1, md2, thd, theta0_known)
+    else:
+        xd1, xd2, xd3 = y[3], y[4], y[5]
+        x1, x2, x3 = y[0] + xd1, y[1] + xd2, y[2] + xd3
+        m1, m2 = unchained(x1, x2, x3)
+        md1, md2 = unchained(xd1, xd2, xd3)
+        th, thd = x3 + cam[CAM_TH0], xd3 + cam[CAM_TH0]
+        X = Y = Xd = Yd = math.nan
+    obs[OBS_T] = t
+    obs[OBS_E1], obs[OBS_E2], obs[OBS_E3] = x1 - xd1, x2 - xd2, x3 - xd3
+    obs[OBS_XD1], obs[OBS_XD2], obs[OBS_XD3] = xd1, xd2, xd3
+    obs[OBS_WD] = omega_d
+    obs[OBS_M1], obs[OBS_M2], obs[OBS_MD1], obs[OBS_MD2] = m1, m2, md1, md2
+    obs[OBS_THETA], obs[OBS_THETAD] = th, thd
+    truth[TR_X], truth[TR_Y], truth[TR_TH] = X, Y, th
+    truth[TR_XD], truth[TR_YD], truth[TR_THD] = Xd, Yd, thd
+    truth[TR_NUD] = nu_d
+    truth[TR_X1], truth[TR_X2], truth[TR_X3] = x1, x2, x3
+
+
+@jit
+def clamp(u, u_max):
+    """Actuator limit |u| <= u_max; u_max <= 0 means no limit."""
+    if u_max <= 0.0:
+        return u
+    return min(u_max, max(-u_max, u))
+
+
+@jit
+def command(law, lprm, y, obs, v_max, w_max):
+    """The law's output at the observation in obs, with the actuator limits."""
+    nu, om, dz0, dz1 = law(obs, y[Y_Z0], y[Y_Z1], lprm)
+    return clamp(nu, v_max), clamp(om, w_max), dz0, dz1
+
+
+@jit
+def rhs(mode, t, y, held, v_h, w_h, law, lprm, v_max, w_max, cam, theta0_known, d,
+        ref_kind, ref, rate, obs, truth, dy):
+    """dy = f(t, y): the closed loop, with the command held (sample-and-hold) or live."""
+    if held:
+        nu, om, dz0, dz1 = v_h, w_h, 0.0, 0.0
+        if mode != MODE_PHYSICAL:
+            observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth)
+    else:
+        observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth)
+        nu, om, dz0, dz1 = command(law, lprm, y, obs, v_max, w_max)
+    if mode == MODE_PHYSICAL:
+        # unicycle (4)
+        dy[0] = nu * math.cos(y[2])
+        dy[1] = nu * math.sin(y[2])
+        dy[2] = om
+        for j in range(3, 6):
+            dy[j] = 0.0
+    else:
+        r = error_rhs(y[0], y[1], y[2], y[3], y[4], nu, om, truth[TR_NUD], obs[OBS_WD], d)
+        for j in range(6):
+            dy[j] = r[j]
+    dy[Y_Z0] = dz0
+    dy[Y_Z1] = dz1
+    dy[Y_S] = rate
+
+
+@jit
+def record(row, t, y, nu, om, obs, truth):
+    row[0] = t
+    row[1], row[2], row[3] = truth[TR_X], truth[TR_Y], truth[TR_TH]
+    row[4], row[5], row[6] = truth[TR_XD], truth[TR_YD], truth[TR_THD]
+    row[7], row[8], row[9] = obs[OBS_E1], obs[OBS_E2], obs[OBS_E3]
+    row[10], row[11] = y[Y_Z0], y[Y_Z1]
+    row[12], row[13] = nu, om
+    row[14], row[15], row[16] = truth[TR_X1], truth[TR_X2], truth[TR_X3]
+    row[17], row[18], row[19] = obs[OBS_XD1], obs[OBS_XD2], obs[OBS_XD3]
+    row[20], row[21], row[22], row[23] = obs[OBS_M1], obs[OBS_M2], obs[OBS_MD1], obs[OBS_MD2]
+    row[24], row[25] = truth[TR_NUD], obs[OBS_WD]
+
+
+@jit
+def finite_and_bounded(y):
+    for j in range(y.shape[0]):
+        if not (abs(y[j]) < DIVERGENCE_LIMIT):
+            return False
+    return True
+
+
+@jit
+def run_loop(mode, y, t0, dt, n_steps, hold_steps, rec_every, law, lprm, v_max, w_max,
+             cam, theta0_known, d, ref_kind, ref, rate, out):
+    """Advance y (in place) by n_steps RK4 steps of dt; record every rec_every steps.
+
+    hold_steps = 0: the law is evaluated at every RK4 stage (continuous control).
+    hold_steps = n: sample-and-hold, the law is evaluated every n steps and its
+    command held; its own state z advances by forward Euler over the period.
+    Rows go to out (at most out.shape[0]). Returns (rows written, steps done, status).
+    """
+    obs = np.zeros(N_OBS)
+    truth = np.zeros(N_TRUTH)
+    k1, k2, k3, k4, tmp = (np.zeros(N_Y), np.zeros(N_Y), np.zeros(N_Y), np.zeros(N_Y),
+                           np.zeros(N_Y))
+    held = hold_steps > 0
+    v_h = w_h = 0.0
+    n_rows = 0
+    args = (law, lprm, v_max, w_max, cam, theta0_known, d, ref_kind, ref, rate, obs, truth)
+    for i in range(n_steps + 1):
+        t = t0 + i * dt
+        sample = held and i % hold_steps == 0 and i < n_steps
+        if sample or (i % rec_every == 0 and n_rows < out.shape[0]):
+            observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth)
+        if sample:
+            v_h, w_h, dz0, dz1 = command(law, lprm, y, obs, v_max, w_max)
+        if i % rec_every == 0 and n_rows < out.shape[0]:
+            if held:
+                nu, om = v_h, w_h
+            else:
+                nu, om, _, _ = command(law, lprm, y, obs, v_max, w_max)
+            record(out[n_rows], t, y, nu, om, obs, truth)
+            n_rows += 1
+        if sample:
+            # the law's own state z advances by forward Euler over the control period
+            y[Y_Z0] += hold_steps * dt * dz0
+            y[Y_Z1] += hold_steps * dt * dz1
+        if not finite_and_bounded(y):
+            return n_rows, i, 1
+        if i == n_steps:
+            break
+        rhs(mode, t, y, held, v_h, w_h, *args, k1)
+        for j in range(N_Y):
+            tmp[j] = y[j] + 0.5 * dt * k1[j]
+        rhs(mode, t + 0.5 * dt, tmp, held, v_h, w_h, *args, k2)
+        for j in range(N_Y):
+            tmp[j] = y[j] + 0.5 * dt * k2[j]
+        rhs(mode, t + 0.5 * dt, tmp, held, v_h, w_h, *args, k3)
+        for j in range(N_Y):
+            tmp[j] = y[j] + dt * k3[j]
+        rhs(mode, t + dt, tmp, held, v_h, w_h, *args, k4)
+        for j in range(N_Y):
+            y[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+    return n_rows, n_steps, 0

@@ -1,0 +1,190 @@
+"""Simulations: the paper's error system (mode ``error``) and the physical chain
+(world robot -> camera -> chained coordinates -> controller -> robot, mode ``physical``).
+
+``Stepper`` owns a run's state and advances it; ``simulate`` runs a whole config and
+returns a ``SimResult`` with every time series.
+"""
+
+from __future__ import annotations
+
+import math
+import types
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba.core.registry import CPUDispatcher
+
+from visservo import kernels as K
+from visservo import loop
+from visservo.camera import camera_array
+from visservo.config import Config
+from visservo.controllers import Controller, controller_from_config, lyapunov
+from visservo.references import Reference, reference_from_config
+
+MODES = {"error": K.MODE_ERROR, "physical": K.MODE_PHYSICAL}
+WORLD_COLUMNS = ("X", "Y", "theta", "Xd", "Yd", "thetad")
+
+
+def _python_loop():
+    """run_loop and the helpers that call the law, as plain Python functions."""
+    g = dict(vars(loop))
+    for name in ("command", "rhs", "run_loop"):
+        fn = getattr(loop, name).py_func
+        g[name] = types.FunctionType(fn.__code__, g, name)
+    return g["run_loop"]
+
+
+_PY_RUN_LOOP = _python_loop()
+
+
+def timing(cfg: Config) -> tuple[float, int]:
+    """(effective step, steps per control period; 0 = continuous).
+
+    Sample-and-hold needs the control period to be a whole number of steps, so the
+    step shrinks to T / ceil(T / dt).
+    """
+    rate = cfg.sim.control_rate
+    if rate <= 0:
+        return cfg.sim.dt, 0
+    period = 1.0 / rate
+    n = max(1, math.ceil(period / cfg.sim.dt - 1e-9))
+    return period / n, n
+
+
+def initial_state(cfg: Config, controller: Controller, ref: Reference) -> np.ndarray:
+    """The state vector at t = 0 (layout in kernels: pose or error, z0, z1, phase)."""
+    y = np.zeros(K.N_Y)
+    if cfg.sim.mode == "physical":
+        y[0:3] = cfg.robot.x, cfg.robot.y, cfg.robot.theta
+    else:
+        y[0:3] = cfg.robot.e1, cfg.robot.e2, cfg.robot.e3
+        y[3:6] = reference_chained(cfg, ref, 0.0)
+    y[K.Y_Z0], y[K.Y_Z1] = controller.z0
+    return y
+
+
+def reference_chained(cfg: Config, ref: Reference, s: float) -> tuple[float, float, float]:
+    """xd at phase s: the reference's world pose through the camera and the transform."""
+    X, Y, th, _, _ = ref.sample(s)
+    m1, m2 = K.world_to_image(X, Y, camera_array(cfg.camera))
+    return K.chained(m1, m2, th, cfg.camera.theta0)
+
+
+def physical_to_error_state(cfg: Config, y_physical: np.ndarray) -> np.ndarray:
+    """The error-mode state with the same e, xd, z and phase as a physical-mode state."""
+    ref = reference_from_config(cfg.reference, cfg.camera)
+    cam = camera_array(cfg.camera)
+    m1, m2 = K.world_to_image(y_physical[0], y_physical[1], cam)
+    x = K.chained(m1, m2, y_physical[2], cfg.camera.theta0)
+    xd = reference_chained(cfg, ref, y_physical[K.Y_S])
+    y = y_physical.copy()
+    y[0:3] = np.subtract(x, xd)
+    y[3:6] = xd
+    return y
+
+
+@dataclass
+class SimResult:
+    """Every recorded time series of a run, by column name (see loop.COLUMNS)."""
+
+    config: Config
+    data: dict[str, np.ndarray]
+    dt: float
+    control_period: float
+    status: str = "ok"
+    message: str = ""
+    extra: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[name]
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.data["t"]
+
+    @property
+    def e(self) -> np.ndarray:
+        return np.stack([self.data["e1"], self.data["e2"], self.data["e3"]], axis=1)
+
+    @property
+    def e_norm(self) -> np.ndarray:
+        return np.linalg.norm(self.e, axis=1)
+
+    @property
+    def has_world(self) -> bool:
+        return self.config.sim.mode == "physical"
+
+    def columns(self) -> list[str]:
+        """The columns that carry data in this mode."""
+        names = ["t", "e1", "e2", "e3", "p", "v", "omega", "V"]
+        names += ["xd1", "xd2", "xd3", "x1", "x2", "x3", "nud", "omegad"]
+        if self.has_world:
+            names += list(WORLD_COLUMNS) + ["m1", "m2", "md1", "md2"]
+        return names
+
+
+class Stepper:
+    """A run in progress: it owns the state and advances it by whole control periods."""
+
+    def __init__(self, cfg: Config, controller: Controller | None = None) -> None:
+        self.controller = controller or controller_from_config(cfg.controller)
+        self.configure(cfg)
+        self.y = initial_state(cfg, self.controller, self.reference)
+        self.t = 0.0
+
+    def configure(self, cfg: Config, controller: Controller | None = None) -> None:
+        """Take new parameters; the state (pose, p, reference phase, t) carries on."""
+        self.cfg = cfg
+        if controller is not None:
+            self.controller = controller
+        elif cfg.controller != getattr(self, "_ctl_cfg", None):
+            self.controller = controller_from_config(cfg.controller)
+        self._ctl_cfg = cfg.controller
+        self.reference = reference_from_config(cfg.reference, cfg.camera)
+        self.dt, self.hold_steps = timing(cfg)
+        self.rec_every = max(1, int(cfg.sim.record_dt / self.dt + 1e-9))
+        self._cam = camera_array(cfg.camera)
+        self._ref = self.reference.array
+        law = self.controller.law
+        self._run = loop.run_loop if isinstance(law, CPUDispatcher) else _PY_RUN_LOOP
+
+    def steps_for(self, duration: float) -> int:
+        """Steps covering duration, rounded to whole control periods."""
+        n = max(0, round(duration / self.dt))
+        if self.hold_steps:
+            n = self.hold_steps * round(n / self.hold_steps)
+        return n
+
+    def advance(self, duration: float) -> tuple[np.ndarray, str]:
+        """Run for duration; returns (recorded rows, status) — the last row is the new state.
+
+        Rows are taken every rec_every steps, the first at the current time.
+        """
+        n = self.steps_for(duration)
+        out = np.empty((n // self.rec_every + 1, loop.N_COL))
+        c = self.cfg
+        n_rows, done, status = self._run(
+            MODES[c.sim.mode], self.y, self.t, self.dt, n, self.hold_steps, self.rec_every,
+            self.controller.law, self.controller.params, c.controller.v_max,
+            c.controller.omega_max, self._cam, c.camera.theta0, c.camera.d,
+            self.reference.kind, self._ref, c.reference.rate, out)
+        self.t += done * self.dt
+        return out[:n_rows], ("ok" if status == loop.STATUS_OK else "diverged")
+
+
+def rows_to_data(rows: np.ndarray) -> dict[str, np.ndarray]:
+    data = {name: rows[:, i].copy() for i, name in enumerate(loop.COLUMNS)}
+    data["V"] = lyapunov(data["e1"], data["e2"], data["e3"], data["p"])
+    return data
+
+
+def simulate(cfg: Config, controller: Controller | None = None,
+             duration: float | None = None) -> SimResult:
+    """Run cfg from t = 0 for duration (default cfg.sim.duration)."""
+    stepper = Stepper(cfg, controller)
+    rows, status = stepper.advance(cfg.sim.duration if duration is None else duration)
+    message = "" if status == "ok" else (
+        f"the state became non-finite or exceeded {loop.DIVERGENCE_LIMIT:g} "
+        f"at t = {stepper.t:.3f} s")
+    period = 1.0 / cfg.sim.control_rate if cfg.sim.control_rate > 0 else 0.0
+    return SimResult(cfg, rows_to_data(rows), stepper.dt, period, status, message)
