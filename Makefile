@@ -15,7 +15,7 @@ demo: $(STAMP)
 	$(BIN)/visservo run --preset paper --duration 100 --out out/paper
 
 test: $(STAMP)
-	$(BIN)/ruff check visservo app tests benchmarks
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 
 paper: $(STAMP)
