@@ -14,6 +14,8 @@ import numpy as np
 from numba import njit
 
 jit = njit(cache=True)
+# for the closed loop's per-stage helpers: a call per RK4 stage costs more than the work
+jit_inline = njit(cache=True, inline="always")
 
 # switch kinds for s(e1) in (15)
 SGN, SAT, TANH = 0, 1, 2

@@ -36,6 +36,7 @@ from visservo.kernels import (
     chained,
     error_rhs,
     jit,
+    jit_inline,
     reference_sample,
     unchained,
     world_to_image,
@@ -57,7 +58,7 @@ STATUS_OK, STATUS_DIVERGED = 0, 1
 DIVERGENCE_LIMIT = 1e6
 
 
-@jit
+@jit_inline
 def observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth):
     """Fill obs (the controller's inputs) and truth from the state y at time t."""
     Xd, Yd, thd, vs, ws = reference_sample(ref_kind, ref, y[Y_S])
@@ -87,7 +88,7 @@ def observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth):
     truth[TR_X1], truth[TR_X2], truth[TR_X3] = x1, x2, x3
 
 
-@jit
+@jit_inline
 def clamp(u, u_max):
     """Actuator limit |u| <= u_max; u_max <= 0 means no limit."""
     if u_max <= 0.0:
@@ -95,14 +96,14 @@ def clamp(u, u_max):
     return min(u_max, max(-u_max, u))
 
 
-@jit
+@jit_inline
 def command(law, lprm, y, obs, v_max, w_max):
     """The law's output at the observation in obs, with the actuator limits."""
     nu, om, dz0, dz1 = law(obs, y[Y_Z0], y[Y_Z1], lprm)
     return clamp(nu, v_max), clamp(om, w_max), dz0, dz1
 
 
-@jit
+@jit_inline
 def rhs(mode, t, y, held, v_h, w_h, law, lprm, v_max, w_max, cam, theta0_known, d,
         ref_kind, ref, rate, obs, truth, dy):
     """dy = f(t, y): the closed loop, with the command held (sample-and-hold) or live."""
@@ -163,12 +164,11 @@ def run_loop(mode, y, t0, dt, n_steps, hold_steps, rec_every, law, lprm, v_max, 
     """
     obs = np.zeros(N_OBS)
     truth = np.zeros(N_TRUTH)
-    k1, k2, k3, k4, tmp = (np.zeros(N_Y), np.zeros(N_Y), np.zeros(N_Y), np.zeros(N_Y),
-                           np.zeros(N_Y))
+    ks = np.zeros((4, N_Y))
+    tmp = np.zeros(N_Y)
     held = hold_steps > 0
     v_h = w_h = 0.0
     n_rows = 0
-    args = (law, lprm, v_max, w_max, cam, theta0_known, d, ref_kind, ref, rate, obs, truth)
     for i in range(n_steps + 1):
         t = t0 + i * dt
         sample = held and i % hold_steps == 0 and i < n_steps
@@ -191,16 +191,13 @@ def run_loop(mode, y, t0, dt, n_steps, hold_steps, rec_every, law, lprm, v_max, 
             return n_rows, i, 1
         if i == n_steps:
             break
-        rhs(mode, t, y, held, v_h, w_h, *args, k1)
+        # classical RK4: stages at t, t + dt/2, t + dt/2, t + dt
+        for stage in range(4):
+            a = 0.0 if stage == 0 else (0.5 if stage < 3 else 1.0)
+            for j in range(N_Y):
+                tmp[j] = y[j] + a * dt * ks[stage - 1, j] if stage else y[j]
+            rhs(mode, t + a * dt, tmp, held, v_h, w_h, law, lprm, v_max, w_max, cam,
+                theta0_known, d, ref_kind, ref, rate, obs, truth, ks[stage])
         for j in range(N_Y):
-            tmp[j] = y[j] + 0.5 * dt * k1[j]
-        rhs(mode, t + 0.5 * dt, tmp, held, v_h, w_h, *args, k2)
-        for j in range(N_Y):
-            tmp[j] = y[j] + 0.5 * dt * k2[j]
-        rhs(mode, t + 0.5 * dt, tmp, held, v_h, w_h, *args, k3)
-        for j in range(N_Y):
-            tmp[j] = y[j] + dt * k3[j]
-        rhs(mode, t + dt, tmp, held, v_h, w_h, *args, k4)
-        for j in range(N_Y):
-            y[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            y[j] += dt / 6.0 * (ks[0, j] + 2.0 * ks[1, j] + 2.0 * ks[2, j] + ks[3, j])
     return n_rows, n_steps, 0
