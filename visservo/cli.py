@@ -48,6 +48,14 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
     run.add_argument("--no-figures", action="store_true", help="write only run.csv and summary.json")
 
+    cmp_ = sub.add_parser("compare", help="run several control laws on the same reference and "
+                                          "write compare.csv, summary.json and figures")
+    _add_config_args(cmp_, "figure8")
+    cmp_.add_argument("--controllers", default="paper,kanayama,adaptive",
+                      help="comma-separated laws: paper, kanayama, adaptive (default: all)")
+    cmp_.add_argument("--duration", type=str, metavar="S", help="simulated time, s")
+    cmp_.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+
     sub.add_parser("presets", help="list the shipped presets")
 
     serve = sub.add_parser("serve", help="start the live web demonstrator (viser)")
@@ -64,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _overrides(args: argparse.Namespace) -> list[str]:
     extra = list(args.overrides)
-    if getattr(args, "duration", None) is not None and args.command == "run":
+    if getattr(args, "duration", None) is not None and args.command in ("run", "compare"):
         extra.append(f"sim.duration={args.duration}")
     return extra
 
@@ -90,6 +98,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from visservo import compare
+
+    laws = compare.parse_laws(args.controllers)
+    cfg = config.load(args.preset, args.config, _overrides(args))
+    results = compare.run_compare(cfg, laws)
+    compare.write_compare(results, Path(args.out))
+    print("\n".join(compare.headline(results)))
+    print(f"wrote {args.out}/compare.csv, summary.json and figures")
+    return 0
+
+
 def cmd_presets(args: argparse.Namespace) -> int:
     for name in config.preset_names():
         print(f"{name:10s} {config.preset_description(name)}")
@@ -104,7 +124,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    handler = {"run": cmd_run, "presets": cmd_presets, "serve": cmd_serve}[args.command]
+    handler = {"run": cmd_run, "compare": cmd_compare, "presets": cmd_presets,
+               "serve": cmd_serve}[args.command]
     try:
         return handler(args)
     except ConfigError as exc:

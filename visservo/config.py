@@ -71,7 +71,9 @@ class CameraConfig:
 class ControllerConfig:
     """The law (15) and its actuator limits."""
 
-    kind: str = spec("paper", choices=("paper",), help="control law")
+    kind: str = spec("paper", choices=("paper", "kanayama", "adaptive"),
+                     help="control law: paper (15), kanayama (Kanayama et al. 1990 through an "
+                          "assumed calibration) or adaptive (depth-compensating, model.md §6)")
     k1: float = spec(3.0, lo=0.0, lo_open=True, hi=1e4, help="gain on e1 in nu")
     k2: float = spec(2.0, lo=0.0, lo_open=True, hi=1e4, help="damping of p")
     Vd: float = spec(0.8, lo=0.0, hi=1e3, help="known bound on |nu_d| (Assumption 1)")
@@ -81,6 +83,15 @@ class ControllerConfig:
     eps: float = spec(3e-3, lo=0.0, lo_open=True, hi=10.0, help="boundary layer of sat/tanh")
     v_max: float = spec(0.0, lo=0.0, hi=1e3, help="|v| limit, m/s (0: none)")
     omega_max: float = spec(0.0, lo=0.0, hi=1e3, help="|omega| limit, rad/s (0: none)")
+    kx: float = spec(10.0, lo=0.0, hi=1e4, help="kanayama: Kx, 1/s")
+    ky: float = spec(64.0, lo=0.0, hi=1e4, help="kanayama: Ky, 1/m^2")
+    ktheta: float = spec(16.0, lo=0.0, hi=1e4, help="kanayama: Ktheta, 1/m")
+    d_hat_scale: float = spec(1.0, lo=0.0, lo_open=True, hi=100.0,
+                              help="kanayama: assumed d_hat as a multiple of the true d (1: calibrated)")
+    theta0_hat_error: float = spec(0.0, lo=-math.pi, hi=math.pi,
+                                   help="kanayama: error of the assumed theta0, rad")
+    gamma: float = spec(20.0, lo=0.0, lo_open=True, hi=1e4, help="adaptive: adaptation gain")
+    theta_hat0: float = spec(1.0, lo=-1e3, hi=1e3, help="adaptive: initial estimate of 1/d")
 
 
 @dataclass(frozen=True)

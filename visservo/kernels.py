@@ -28,7 +28,10 @@ MODE_ERROR, MODE_PHYSICAL = 0, 1
 # the angle sensor and the reference image sequence give (never d, never nu_d).
 OBS_T, OBS_E1, OBS_E2, OBS_E3, OBS_XD1, OBS_XD2, OBS_XD3, OBS_WD = range(8)
 OBS_M1, OBS_M2, OBS_MD1, OBS_MD2, OBS_THETA, OBS_THETAD = range(8, 14)
-N_OBS = 14
+# rho_d: the reference's speed in the image along its heading (d nu_d when alpha1 = alpha2
+# = d), which the reference image sequence gives; the paper's law does not use it.
+OBS_RHOD = 14
+N_OBS = 15
 
 # Camera parameter array: alpha1, alpha2, theta0, px, py, oc1, oc2, cos theta0, sin theta0
 CAM_A1, CAM_A2, CAM_TH0, CAM_PX, CAM_PY, CAM_OC1, CAM_OC2, CAM_C0, CAM_S0 = range(9)
@@ -166,3 +169,54 @@ def reference_sample(kind: int, prm: np.ndarray, s: float):
     v = math.sqrt(dX * dX + dY * dY)
     w = (dX * ddY - dY * ddX) / (v * v)
     return cx + ax * s1, cy + ay * s2, figure8_heading(dX, dY), v, w
+
+
+# Kanayama et al. 1990 parameter array: Kx, Ky, Ktheta, then the ASSUMED camera
+# d_hat, theta0_hat, px, py, oc1, oc2 used to back-project the image to the world.
+KAN_KX, KAN_KY, KAN_KTH, KAN_D, KAN_TH0, KAN_PX, KAN_PY, KAN_OC1, KAN_OC2 = range(9)
+
+
+@jit
+def assumed_world(m1: float, m2: float, prm: np.ndarray) -> tuple[float, float]:
+    """Back-projection of m through the assumed camera (d_hat, theta0_hat)."""
+    u, v = (m1 - prm[KAN_OC1]) / prm[KAN_D], (m2 - prm[KAN_OC2]) / prm[KAN_D]
+    dx, dy = rot(-prm[KAN_TH0], u, v)
+    return dx + prm[KAN_PX], dy + prm[KAN_PY]
+
+
+@jit
+def kanayama_law(obs: np.ndarray, z0: float, z1: float, prm: np.ndarray):
+    """Kanayama et al. (1990) on world poses estimated through an assumed calibration.
+
+    xe, ye: the reference in the robot frame; v = vr cos(th_e) + Kx xe,
+    w = wr + vr (Ky ye + Kth sin(th_e)); vr = rho_d / d_hat. No state.
+    """
+    X, Y = assumed_world(obs[OBS_M1], obs[OBS_M2], prm)
+    Xr, Yr = assumed_world(obs[OBS_MD1], obs[OBS_MD2], prm)
+    th = obs[OBS_THETA]
+    c, s = math.cos(th), math.sin(th)
+    xe = c * (Xr - X) + s * (Yr - Y)
+    ye = -s * (Xr - X) + c * (Yr - Y)
+    the = obs[OBS_THETAD] - th
+    vr = obs[OBS_RHOD] / prm[KAN_D]
+    v = vr * math.cos(the) + prm[KAN_KX] * xe
+    w = obs[OBS_WD] + vr * (prm[KAN_KY] * ye + prm[KAN_KTH] * math.sin(the))
+    return v, w, 0.0, 0.0
+
+
+# adaptive law parameter array: k1, k2, gamma
+ADA_K1, ADA_K2, ADA_GAMMA = range(3)
+
+
+@jit
+def adaptive_law(obs: np.ndarray, z0: float, z1: float, prm: np.ndarray):
+    """Adaptive depth compensation (model.md §6, in the style of Chen et al. 2006).
+
+    z0 = theta_hat, an estimate of 1/d: nu = k1 e1 + theta_hat rho_d,
+    theta_hat' = gamma e1 rho_d, omega = omega_d - k2 (e3 + e1 xd2 - e2 xd1).
+    """
+    e1, e2, e3 = obs[OBS_E1], obs[OBS_E2], obs[OBS_E3]
+    rho = obs[OBS_RHOD]
+    nu = prm[ADA_K1] * e1 + z0 * rho
+    omega = obs[OBS_WD] - prm[ADA_K2] * (e3 + e1 * obs[OBS_XD2] - e2 * obs[OBS_XD1])
+    return nu, omega, prm[ADA_GAMMA] * e1 * rho, 0.0

@@ -12,6 +12,8 @@ import math
 import numpy as np
 
 from visservo.kernels import (
+    CAM_A1,
+    CAM_A2,
     CAM_TH0,
     MODE_PHYSICAL,
     N_OBS,
@@ -23,6 +25,7 @@ from visservo.kernels import (
     OBS_M2,
     OBS_MD1,
     OBS_MD2,
+    OBS_RHOD,
     OBS_T,
     OBS_THETA,
     OBS_THETAD,
@@ -76,6 +79,12 @@ def observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth):
         md1, md2 = unchained(xd1, xd2, xd3)
         th, thd = x3 + cam[CAM_TH0], xd3 + cam[CAM_TH0]
         X = Y = Xd = Yd = math.nan
+    # the reference's image-plane speed along its heading: nu_d (a1 cos^2 + a2 sin^2)
+    if cam[CAM_A1] == cam[CAM_A2]:
+        obs[OBS_RHOD] = nu_d * cam[CAM_A1]
+    else:
+        cd, sd = math.cos(thd - cam[CAM_TH0]), math.sin(thd - cam[CAM_TH0])
+        obs[OBS_RHOD] = nu_d * (cam[CAM_A1] * cd * cd + cam[CAM_A2] * sd * sd)
     obs[OBS_T] = t
     obs[OBS_E1], obs[OBS_E2], obs[OBS_E3] = x1 - xd1, x2 - xd2, x3 - xd3
     obs[OBS_XD1], obs[OBS_XD2], obs[OBS_XD3] = xd1, xd2, xd3

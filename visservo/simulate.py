@@ -127,7 +127,8 @@ class Stepper:
     """A run in progress: it owns the state and advances it by whole control periods."""
 
     def __init__(self, cfg: Config, controller: Controller | None = None) -> None:
-        self.controller = controller or controller_from_config(cfg.controller)
+        self.controller = controller or controller_from_config(cfg.controller, cfg.camera)
+        self._law_cfg = (cfg.controller, cfg.camera)
         self.configure(cfg)
         self.y = initial_state(cfg, self.controller, self.reference)
         self.t = 0.0
@@ -137,9 +138,9 @@ class Stepper:
         self.cfg = cfg
         if controller is not None:
             self.controller = controller
-        elif cfg.controller != getattr(self, "_ctl_cfg", None):
-            self.controller = controller_from_config(cfg.controller)
-        self._ctl_cfg = cfg.controller
+        elif (cfg.controller, cfg.camera) != self._law_cfg:
+            self.controller = controller_from_config(cfg.controller, cfg.camera)
+        self._law_cfg = (cfg.controller, cfg.camera)
         self.reference = reference_from_config(cfg.reference, cfg.camera)
         self.dt, self.hold_steps = timing(cfg)
         self.rec_every = max(1, int(cfg.sim.record_dt / self.dt + 1e-9))
