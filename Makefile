@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml
 
 .PHONY: demo test lint paper bench clean
 demo: $(STAMP)
-	$(BIN)/visservo run --preset paper --duration 100 --out out/paper
+	$(BIN)/visservo serve
 
 test: $(STAMP)
 	$(BIN)/ruff check .

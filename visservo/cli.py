@@ -10,6 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from visservo import config
 from visservo.config import ConfigError
 
@@ -56,6 +58,17 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--duration", type=str, metavar="S", help="simulated time, s")
     cmp_.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
 
+    sw = sub.add_parser("sweep", help="a gain map: settle time over a grid of two parameters "
+                                      "(the paper's error system, many runs at once)")
+    _add_config_args(sw, "paper")
+    sw.add_argument("--x", required=True, metavar="SECTION.KEY=LO:HI:N",
+                    help="horizontal axis, e.g. controller.k1=1:100:64")
+    sw.add_argument("--y", required=True, metavar="SECTION.KEY=LO:HI:N",
+                    help="vertical axis, e.g. controller.k2=0.5:20:64")
+    sw.add_argument("--duration", type=str, metavar="S", help="simulated time per run, s")
+    sw.add_argument("--threshold", type=float, default=1e-2, help="|e| threshold (default 0.01)")
+    sw.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+
     sub.add_parser("presets", help="list the shipped presets")
 
     serve = sub.add_parser("serve", help="start the live web demonstrator (viser)")
@@ -72,7 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _overrides(args: argparse.Namespace) -> list[str]:
     extra = list(args.overrides)
-    if getattr(args, "duration", None) is not None and args.command in ("run", "compare"):
+    if getattr(args, "duration", None) is not None and args.command in ("run", "compare", "sweep"):
         extra.append(f"sim.duration={args.duration}")
     return extra
 
@@ -110,6 +123,30 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    import math
+
+    from visservo import batch
+    from visservo.sweepreport import write_sweep
+
+    cfg = config.load(args.preset, args.config, _overrides(args))
+    if not (math.isfinite(args.threshold) and args.threshold > 0):
+        raise ConfigError(f"--threshold {args.threshold}: must be a positive number")
+
+    def progress(done: int, total: int) -> None:
+        bar = "#" * (30 * done // total)
+        print(f"\rsweep [{bar:30s}] {done}/{total} rows", end="", file=sys.stderr, flush=True)
+
+    xs, ys, settle, names = batch.sweep(cfg, args.x, args.y, cfg.sim.duration, args.threshold,
+                                        progress)
+    print(file=sys.stderr)
+    write_sweep(xs, ys, settle, names, cfg.sim.duration, args.threshold, Path(args.out))
+    never = int((~np.isfinite(settle)).sum())
+    print(f"{settle.size} runs of {cfg.sim.duration:g} s: {never} never settle; "
+          f"wrote {args.out}/sweep.csv and sweep.png")
+    return 0
+
+
 def cmd_presets(args: argparse.Namespace) -> int:
     for name in config.preset_names():
         print(f"{name:10s} {config.preset_description(name)}")
@@ -124,7 +161,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    handler = {"run": cmd_run, "compare": cmd_compare, "presets": cmd_presets,
+    handler = {"run": cmd_run, "compare": cmd_compare, "sweep": cmd_sweep, "presets": cmd_presets,
                "serve": cmd_serve}[args.command]
     try:
         return handler(args)

@@ -139,6 +139,17 @@ def figure8_heading(dX: float, dY: float) -> float:
 
 
 @jit
+def reference_twist(kind: int, prm: np.ndarray, s: float) -> tuple[float, float]:
+    """(nu_d, omega_d) per unit phase at phase s, without the pose (cheap for arcs)."""
+    if kind == REF_CONSTANT:
+        return prm[3], prm[4]
+    if kind == REF_CIRCLE:
+        return prm[3], prm[3] / prm[2]
+    _, _, _, v, w = reference_sample(kind, prm, s)
+    return v, w
+
+
+@jit
 def reference_sample(kind: int, prm: np.ndarray, s: float):
     """World pose and per-unit-phase velocities of a reference at phase s.
 

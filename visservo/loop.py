@@ -8,8 +8,10 @@ function ``law(obs, z0, z1, params) -> (nu, omega, z0', z1')``.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
+from numba.core.errors import NumbaExperimentalFeatureWarning
 
 from visservo.kernels import (
     CAM_A1,
@@ -44,6 +46,9 @@ from visservo.kernels import (
     unchained,
     world_to_image,
 )
+
+# Passing the law as a first-class function is what lets one loop serve every controller.
+warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning)
 
 # Columns of the recorded array, in order.
 COLUMNS = (

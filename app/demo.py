@@ -1,0 +1,359 @@
+"""The live demonstrator: one viser server, one server-global run, one publisher.
+
+Threads: viser's (event loop + callback pool), the simulation thread (owns the Stepper)
+and the publisher here, which reads snapshots and pushes them to viser at ~30 Hz; the
+camera image, trails, readouts and plots go out at lower rates to keep each browser
+well under 0.5 MB/s. Every browser sees the same run because GUI handles are global.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+import viser
+
+from app import scene as sc
+from app.gui import CONTROL_RATES, SPEEDS, GuiHandles, build_gui, rate_label, theta0_for_slider
+from app.sim_thread import COL, SimThread, world_distance
+from visservo import config
+from visservo.camera import world_to_image
+from visservo.config import Config, ConfigError
+from visservo.references import lap_time, path_points, reference_from_config
+from visservo.render import CameraView, background, render_camera_view
+
+log = logging.getLogger("visservo.app")
+
+SCENE_HZ = 31.0  # a little over 30 so jitter does not drop the rate below it
+IMAGE_HZ = 16.0  # >= 15 Hz; each 640x480 JPEG is ~20 KB, the biggest cost
+SLOW_HZ = 2.0  # trails, readouts, status
+PLOT_HZ = 2.0
+FRUSTUM_HZ = 2.0  # faster textures never show in the browser (viser-notes)
+PLOT_POINTS = 300
+TRAIL_SECONDS = 15.0
+TRAIL_POINTS = 200
+STEP_S = 0.05
+MESSAGE_SECONDS = 15.0  # how long a rejection message stays in the status line
+
+
+@dataclass
+class Stats:
+    """Counters of what the publisher sent, for --headless and the benchmark."""
+
+    started: float = field(default_factory=time.perf_counter)
+    scene_frames: int = 0
+    images: int = 0
+    frustum_images: int = 0
+    plots: int = 0
+    render_ms: list[float] = field(default_factory=list)
+
+    def summary(self, sim_time: float, speed: float) -> dict[str, float]:
+        wall = time.perf_counter() - self.started
+        ms = np.array(self.render_ms[-2000:] or [math.nan])
+        return {"wall_s": wall, "scene_fps": self.scene_frames / wall,
+                "images_per_s": self.images / wall,
+                "frustum_images_per_s": self.frustum_images / wall,
+                "plots_per_s": self.plots / wall, "sim_s": sim_time,
+                "sim_over_wall": sim_time / wall, "speed": speed,
+                "render_ms_median": float(np.median(ms)),
+                "render_ms_p95": float(np.percentile(ms, 95))}
+
+
+# (handle attribute, config section, key, GUI value -> config value, config -> GUI value)
+PARAMS: tuple[tuple[str, str, str, Callable[[Any], Any], Callable[[Config], Any]], ...] = (
+    ("d", "camera", "d", float, lambda c: round(c.camera.d, 2)),
+    ("theta0", "camera", "theta0", float, lambda c: theta0_for_slider(c.camera.theta0)),
+    ("k1", "controller", "k1", float, lambda c: c.controller.k1),
+    ("k2", "controller", "k2", float, lambda c: c.controller.k2),
+    ("Vd", "controller", "Vd", float, lambda c: c.controller.Vd),
+    ("switch", "controller", "switch", str, lambda c: c.controller.switch),
+    ("eps", "controller", "eps", float, lambda c: c.controller.eps),
+    ("rate", "reference", "rate", float, lambda c: c.reference.rate),
+    ("control_rate", "sim", "control_rate", lambda v: CONTROL_RATES[v],
+     lambda c: rate_label(c.sim.control_rate)),
+    ("p0", "controller", "p0", float, lambda c: c.controller.p0),
+)
+RESTARTS = {"p0"}
+
+
+def _guarded(fn: Callable) -> Callable:
+    """A callback that never raises into viser: errors go to the log and the status."""
+    @functools.wraps(fn)
+    def wrapper(self: Demo, *args: Any) -> None:
+        try:
+            fn(self, *args)
+        except Exception as exc:  # noqa: BLE001 - the server must survive any callback
+            log.exception("callback %s failed", fn.__name__)
+            self.say(f"internal error in {fn.__name__}: {exc}")
+    return wrapper
+
+
+class Demo:
+    """The app: build with a Config, start(), stop()."""
+
+    def __init__(self, cfg: Config, preset: str = "figure8", host: str = "127.0.0.1",
+                 port: int = 8080, verbose: bool = False) -> None:
+        if cfg.sim.mode != "physical":
+            raise ConfigError("the web app shows world poses and needs sim.mode = physical; "
+                              "run the 'paper' preset (error mode) with: visservo run --preset "
+                              "paper --out DIR")
+        self.cfg = cfg  # the config in force on the GUI side (the sim gets copies)
+        self._lock = threading.RLock()
+        self._syncing = False
+        self._message, self._message_until = "", 0.0
+        self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
+        self.gui: GuiHandles = build_gui(self.server, cfg, preset)
+        self.scene = sc.build_static(self.server)
+        # close enough that the robots are recognisable, high enough to see the camera
+        self.server.initial_camera.position = (1.9, -2.7, 2.1)
+        self.server.initial_camera.look_at = (0.0, 0.0, 0.5)
+        self.sim = SimThread(cfg)
+        self.stats = Stats()
+        self._stop = threading.Event()
+        self._publisher = threading.Thread(target=self._publish_loop, name="visservo-publish",
+                                           daemon=True)
+        self._drawn: dict[str, Any] = {}
+        self._wire()
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    def start(self) -> None:
+        self.stats = Stats()
+        self.sim.start()
+        self._publisher.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._publisher.is_alive():
+            self._publisher.join(1.0)
+        self.sim.stop(1.0)
+        self.server.stop()
+
+    # -- GUI -> simulation --------------------------------------------------------------
+    def _wire(self) -> None:
+        g = self.gui
+        for attr, section, key, to_cfg, _ in PARAMS:
+            handle = getattr(g, attr)
+            handle.on_update(functools.partial(self._on_param, attr, section, key, to_cfg))
+        g.preset.on_update(lambda _e: self._on_preset())
+        g.play.on_click(lambda _e: self._on_button("play"))
+        g.pause.on_click(lambda _e: self._on_button("pause"))
+        g.step.on_click(lambda _e: self._on_button("step"))
+        g.reset.on_click(lambda _e: self._on_button("reset"))
+        g.speed.on_update(lambda _e: self._on_button("speed"))
+
+    @_guarded
+    def _on_param(self, attr: str, section: str, key: str, to_cfg: Callable, _event) -> None:
+        with self._lock:
+            if self._syncing:
+                return  # our own revert or preset sync, not a user change
+            handle = getattr(self.gui, attr)
+            try:
+                new = self.cfg.replace(**{section: {key: to_cfg(handle.value)}})
+            except (ConfigError, KeyError, TypeError, ValueError) as exc:
+                self.say(f"rejected: {exc}")
+                self._sync_handles(only=attr)  # back to the value in force
+                return
+            self.cfg = new
+            if attr in RESTARTS:
+                self.sim.restart(new)
+                self.say(f"{attr} changed: restarted from t = 0")
+            else:
+                self.sim.submit_config(new)
+
+    @_guarded
+    def _on_preset(self) -> None:
+        with self._lock:
+            if self._syncing:
+                return
+            name = self.gui.preset.value
+            try:
+                self.cfg = config.load(name)
+            except ConfigError as exc:
+                self.say(f"rejected: {exc}")
+                return
+            self.sim.restart(self.cfg)
+            self._sync_handles()
+            self.say(f"preset {name}: restarted from t = 0")
+
+    @_guarded
+    def _on_button(self, what: str) -> None:
+        with self._lock:
+            if what == "play":
+                self.sim.play()
+            elif what == "pause":
+                self.sim.pause()
+            elif what == "step":
+                self.sim.step(STEP_S)
+            elif what == "reset":
+                self.sim.restart(self.cfg)
+            elif what == "speed":
+                self.sim.set_speed(SPEEDS[self.gui.speed.value])
+
+    def _sync_handles(self, only: str | None = None) -> None:
+        """Show the config in force in the controls without treating it as user input."""
+        self._syncing = True
+        try:
+            for attr, _s, _k, _t, from_cfg in PARAMS:
+                if only is None or attr == only:
+                    getattr(self.gui, attr).value = from_cfg(self.cfg)
+        finally:
+            self._syncing = False
+
+    def say(self, text: str) -> None:
+        """A message for the status line (kept for MESSAGE_SECONDS)."""
+        self._message = text
+        self._message_until = time.perf_counter() + MESSAGE_SECONDS
+        self._update_status()
+
+    @property
+    def message(self) -> str:
+        return self._message
+
+    # -- simulation -> viser --------------------------------------------------------------
+    def _publish_loop(self) -> None:
+        period, last_seq = 1.0 / SCENE_HZ, -1
+        due = dict.fromkeys(("image", "slow", "plot", "frustum"), 0.0)
+        rates = {"image": IMAGE_HZ, "slow": SLOW_HZ, "plot": PLOT_HZ, "frustum": FRUSTUM_HZ}
+        next_tick = time.perf_counter()
+        while not self._stop.is_set():
+            try:
+                snap = self.sim.snapshot
+                self._sync_static(snap.cfg)
+                if snap.seq != last_seq:
+                    last_seq = snap.seq
+                    self._publish_poses(snap.row)
+                now = time.perf_counter()
+                for job in [j for j, t in due.items() if now >= t]:
+                    # accumulate, so 20 Hz on 30 Hz ticks averages 20 Hz (not 15)
+                    due[job] = max(due[job] + 1.0 / rates[job], now - period)
+                    getattr(self, f"_publish_{job}")(snap)
+            except Exception:  # noqa: BLE001 - keep publishing whatever one update did
+                log.exception("publisher step failed")
+            next_tick += period
+            delay = next_tick - time.perf_counter()
+            if delay < 0:
+                next_tick, delay = time.perf_counter(), 0.0  # behind: skip, do not burst
+            self._stop.wait(delay)
+
+    def _sync_static(self, cfg: Config) -> None:
+        """Rebuild the camera and path nodes when their parameters change."""
+        if self._drawn.get("camera") != cfg.camera:
+            self._drawn["camera"] = cfg.camera
+            sc.update_camera(self.server, self.scene, cfg.camera, self._drawn.get("small"))
+        key = (cfg.reference, cfg.camera)
+        if self._drawn.get("reference") != key:
+            self._drawn["reference"] = key
+            sc.update_path(self.server, cfg)
+            ref = reference_from_config(cfg.reference, cfg.camera)
+            lap = lap_time(ref)
+            xy = path_points(ref, lap if math.isfinite(lap) else 20.0, 300)
+            self._drawn["path_m"] = np.stack(world_to_image(cfg.camera, xy[:, 0], xy[:, 1]), 1)
+
+    def _publish_poses(self, row: np.ndarray) -> None:
+        with self.server.atomic():
+            sc.set_pose(self.scene.robot, row[COL["X"]], row[COL["Y"]], row[COL["theta"]])
+            sc.set_pose(self.scene.ghost, row[COL["Xd"]], row[COL["Yd"]], row[COL["thetad"]])
+            seg = np.array([[[row[COL["X"]], row[COL["Y"]], 0.08],
+                             [row[COL["Xd"]], row[COL["Yd"]], 0.08]]], np.float32)
+            if np.isfinite(seg).all():
+                self.scene.error_line.points = seg
+        self.stats.scene_frames += 1
+
+    def _trail_rows(self) -> np.ndarray:
+        hist = self.sim.history()
+        n = int(TRAIL_SECONDS / max(self.sim.config.sim.record_dt, 1e-3))
+        tail = hist[-n:]
+        return tail[:: max(1, math.ceil(len(tail) / TRAIL_POINTS))]
+
+    def _camera_image(self, snap) -> np.ndarray:
+        row, cam = snap.row, snap.cfg.camera
+        tr = self._trail_rows()
+        view = CameraView(
+            robot=(row[COL["m1"]], row[COL["m2"]], row[COL["x3"]]),
+            ghost=(row[COL["md1"]], row[COL["md2"]], row[COL["xd3"]]),
+            robot_trail=tr[:, [COL["m1"], COL["m2"]]], ghost_trail=tr[:, [COL["md1"], COL["md2"]]],
+            path=self._drawn["path_m"], t=snap.t, e_norm=_e_norm(row))
+        t0 = time.perf_counter()
+        img = render_camera_view(cam, view, background(cam, view.path))
+        self.stats.render_ms.append(1e3 * (time.perf_counter() - t0))
+        return img
+
+    def _publish_image(self, snap) -> None:
+        if self._drawn.get("image_seq") == snap.seq:
+            return  # nothing moved: do not re-send the same picture
+        self._drawn["image_seq"] = snap.seq
+        img = self._camera_image(snap)
+        self._drawn["last_image"] = img
+        self.gui.image.image = img
+        self.stats.images += 1
+
+    def _publish_frustum(self, snap) -> None:
+        img = self._drawn.get("last_image")
+        if img is None or self.scene.frustum is None or self._drawn.get("frustum_seq") == snap.seq:
+            return
+        self._drawn["frustum_seq"] = snap.seq
+        small = cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2),
+                           interpolation=cv2.INTER_AREA)  # a texture: half size is plenty
+        self._drawn["small"] = small
+        self.scene.frustum.image = small
+        self.stats.frustum_images += 1
+
+    def _publish_slow(self, snap) -> None:
+        tr = self._trail_rows()
+        if self._drawn.get("trail_seq") != snap.seq:
+            self._drawn["trail_seq"] = snap.seq
+            with self.server.atomic():
+                sc.update_trails(self.server, tr[:, [COL["X"], COL["Y"]]],
+                                 tr[:, [COL["Xd"], COL["Yd"]]])
+        row = snap.row
+        self.gui.readout.content = (
+            f"**t** = {snap.t:.2f} s &nbsp; **|e|** = {_e_norm(row):.3g} &nbsp; "
+            f"**V** = {_lyap(row):.3g} &nbsp; **distance** = {100 * world_distance(row):.2f} cm")
+        self._update_status()
+
+    def _update_status(self) -> None:
+        snap = self.sim.snapshot
+        if snap.status != "ok":
+            text = f"**paused:** {snap.message}"
+        else:
+            text = "**running**" if snap.playing else "**paused**"
+        if self._message and time.perf_counter() < self._message_until:
+            text += f"  \n{self._message}"
+        self.gui.status.content = text
+
+    def _publish_plot(self, snap) -> None:
+        if self._drawn.get("plot_seq") == snap.seq:
+            return
+        self._drawn["plot_seq"] = snap.seq
+        h = self.sim.history()
+        h = h[:: max(1, math.ceil(len(h) / PLOT_POINTS))]
+        if len(h) < 2:
+            return
+        col = {n: h[:, COL[n]].astype(np.float32) for n in ("t", "e1", "e2", "e3", "p", "v",
+                                                            "omega")}
+        V = np.maximum(_lyap(h.T), 1e-12).astype(np.float32)
+        self.gui.plot_e.data = (col["t"], col["e1"], col["e2"], col["e3"], col["p"])
+        self.gui.plot_u.data = (col["t"], col["v"], col["omega"])
+        self.gui.plot_V.data = (col["t"], V)
+        self.stats.plots += 1
+
+
+def _e_norm(row: np.ndarray) -> float:
+    return float(math.sqrt(row[COL["e1"]] ** 2 + row[COL["e2"]] ** 2 + row[COL["e3"]] ** 2))
+
+
+def _lyap(cols: np.ndarray) -> Any:
+    """V = (e1² + e2² + e3² + p²) / 2 of a row, or of columns (rows transposed)."""
+    e1, e2, e3, p = (cols[COL[n]] for n in ("e1", "e2", "e3", "p"))
+    return 0.5 * (e1 ** 2 + e2 ** 2 + e3 ** 2 + p ** 2)

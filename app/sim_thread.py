@@ -1,0 +1,207 @@
+"""The simulation thread: it alone owns the Stepper; everyone else sends it commands.
+
+GUI callbacks (viser's thread pool, any number of browsers) only put a new Config
+snapshot or a command on a queue; the thread applies them before its next step, so a
+slider change takes effect at the next simulation step and the Stepper is never touched
+from two threads. Readers get immutable snapshots and copies of the history ring.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from visservo.config import Config
+from visservo.loop import COLUMNS
+from visservo.simulate import Stepper
+
+COL = {name: i for i, name in enumerate(COLUMNS)}
+TICK_S = 1 / 120  # wall time between advances: finer than the 30 Hz publisher
+MAX_WALL_STEP_S = 0.1  # after a stall, do not try to catch up more than this
+HISTORY_ROWS = 6000  # 60 s of recorded rows at the presets' 10 ms
+
+
+class Ring:
+    """A fixed-capacity ring buffer of rows (oldest overwritten)."""
+
+    def __init__(self, capacity: int, width: int) -> None:
+        self.buf = np.full((capacity, width), np.nan)
+        self.capacity, self.count, self.head = capacity, 0, 0
+
+    def clear(self) -> None:
+        self.count, self.head = 0, 0
+
+    def extend(self, rows: np.ndarray) -> None:
+        rows = rows[-self.capacity:]
+        n = len(rows)
+        first = min(n, self.capacity - self.head)
+        self.buf[self.head:self.head + first] = rows[:first]
+        self.buf[:n - first] = rows[first:]
+        self.head = (self.head + n) % self.capacity
+        self.count = min(self.capacity, self.count + n)
+
+    def ordered(self) -> np.ndarray:
+        """A copy, oldest row first."""
+        if self.count < self.capacity:
+            return self.buf[:self.count].copy()
+        return np.concatenate([self.buf[self.head:], self.buf[:self.head]])
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The run's state as last published by the simulation thread."""
+
+    seq: int
+    t: float
+    row: np.ndarray
+    playing: bool
+    status: str  # "ok", or "diverged" (then the run is paused)
+    message: str
+    cfg: Config
+    run_id: int  # changes on every restart, so views can drop stale trails
+
+
+class SimThread(threading.Thread):
+    """Advances one server-global run at wall time x speed while playing."""
+
+    def __init__(self, cfg: Config, speed: float = 1.0) -> None:
+        super().__init__(name="visservo-sim", daemon=True)
+        self._commands: queue.SimpleQueue = queue.SimpleQueue()
+        self._stop_event = threading.Event()
+        self._lock = threading.Lock()
+        self._history = Ring(HISTORY_ROWS, len(COLUMNS))
+        self.speed = speed
+        self.playing = True
+        self._run_id = 0
+        self._seq = 0
+        self.sim_time_played = 0.0  # simulated seconds advanced while playing
+        self._restart(cfg)
+
+    # -- commands, from any thread -------------------------------------------------
+    def submit_config(self, cfg: Config) -> None:
+        """New parameters; the state carries on (applied before the next step)."""
+        self._commands.put(("config", cfg))
+
+    def restart(self, cfg: Config) -> None:
+        """Start over from t = 0 with cfg (preset, p(0), reset)."""
+        self._commands.put(("restart", cfg))
+
+    def play(self) -> None:
+        self._commands.put(("play", None))
+
+    def pause(self) -> None:
+        self._commands.put(("pause", None))
+
+    def step(self, seconds: float) -> None:
+        """Advance by seconds of simulated time (whole control periods), then pause."""
+        self._commands.put(("step", seconds))
+
+    def set_speed(self, speed: float) -> None:
+        self._commands.put(("speed", speed))
+
+    def stop(self, timeout: float = 1.0) -> None:
+        self._stop_event.set()
+        if self.is_alive():
+            self.join(timeout)
+
+    # -- reads, from any thread ----------------------------------------------------
+    @property
+    def config(self) -> Config:
+        """The Config the running Stepper uses right now."""
+        return self._stepper.cfg
+
+    @property
+    def snapshot(self) -> Snapshot:
+        return self._snapshot
+
+    def history(self) -> np.ndarray:
+        """Recorded rows (columns visservo.loop.COLUMNS), oldest first, a copy."""
+        with self._lock:
+            return self._history.ordered()
+
+    # -- the thread ----------------------------------------------------------------
+    def run(self) -> None:
+        last = time.perf_counter()
+        while not self._stop_event.is_set():
+            self._apply_commands()
+            now = time.perf_counter()
+            wall_dt, last = min(now - last, MAX_WALL_STEP_S), now
+            if self.playing:
+                self._target += wall_dt * self.speed
+                before = self._stepper.t
+                self._advance_to(self._target)
+                self.sim_time_played += self._stepper.t - before
+            self._stop_event.wait(TICK_S)
+
+    def _apply_commands(self) -> None:
+        while True:
+            try:
+                kind, arg = self._commands.get_nowait()
+            except queue.Empty:
+                return
+            if kind == "config":
+                self._stepper.configure(arg)
+                self._publish()
+            elif kind == "restart":
+                self._restart(arg)
+            elif kind == "play" and self._status == "ok":
+                self.playing, self._target = True, self._stepper.t
+                self._publish()
+            elif kind == "pause":
+                self.playing = False
+                self._publish()
+            elif kind == "step" and self._status == "ok":
+                self.playing = False
+                self._advance_to(self._stepper.t + arg)
+            elif kind == "speed":
+                self.speed = float(arg)
+
+    def _restart(self, cfg: Config) -> None:
+        if getattr(self, "_status", "ok") != "ok":
+            self.playing = True  # the run was paused by a divergence, not by the user
+        self._stepper = Stepper(cfg)
+        self._target = 0.0
+        self._status, self._message = "ok", ""
+        self._run_id += 1
+        rows, _ = self._stepper.advance(0.0)  # the t = 0 row
+        with self._lock:
+            self._history.clear()
+            self._history.extend(rows)
+        self._last_row = rows[-1].copy()
+        self._publish()
+
+    def _advance_to(self, target: float) -> None:
+        st = self._stepper
+        if target - st.t < 0.5 * st.dt * max(1, st.hold_steps):
+            return  # less than what advance() would round up to one period
+        rows, status = st.advance(target - st.t)
+        if len(rows) > 1:
+            with self._lock:
+                self._history.extend(rows[1:])  # rows[0] repeats the previous last row
+            self._last_row = rows[-1].copy()
+        if status != "ok" or not np.isfinite(st.y).all():
+            self._diverged()
+        self._publish()
+
+    def _diverged(self) -> None:
+        self.playing = False
+        self._status = "diverged"
+        self._message = (f"the simulation diverged at t = {self._stepper.t:.3f} s (the state "
+                         f"became non-finite or too large); paused - change a value and "
+                         f"press reset")
+
+    def _publish(self) -> None:
+        self._seq += 1
+        self._snapshot = Snapshot(self._seq, self._stepper.t, self._last_row, self.playing,
+                                  self._status, self._message, self._stepper.cfg,
+                                  self._run_id)
+
+
+def world_distance(row: np.ndarray) -> float:
+    """Distance between the robot and the reference robot on the floor, m."""
+    return math.hypot(row[COL["X"]] - row[COL["Xd"]], row[COL["Y"]] - row[COL["Yd"]])

@@ -1,0 +1,38 @@
+"""Helpers for the app tests: a free TCP port, polling, a running Demo."""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import time
+from collections.abc import Callable, Iterator
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(cond: Callable[[], object], timeout: float = 10.0, every: float = 0.01) -> bool:
+    """Poll cond until it is truthy (True) or the timeout passes (False)."""
+    end = time.perf_counter() + timeout
+    while time.perf_counter() < end:
+        if cond():
+            return True
+        time.sleep(every)
+    return bool(cond())
+
+
+@contextlib.contextmanager
+def running_demo() -> Iterator:
+    """The app (figure8) on a free port without a browser; stopped afterwards."""
+    from app.demo import Demo
+    from visservo import config
+
+    d = Demo(config.load("figure8"), port=free_port())
+    d.start()
+    try:
+        yield d
+    finally:
+        d.stop()
