@@ -26,11 +26,11 @@ N_REF = 5
 
 
 @njit(cache=True, inline="always")
-def _deriv(w, prm, sw, ref_kind, ref, out):
-    """(13)+(14) closed by (15); w = e1, e2, e3, p, xd1, xd2, xd3, s."""
-    vs, ws = K.reference_twist(ref_kind, ref, w[7])
+def _deriv(e1, e2, e3, p, xd1, xd2, s, prm, sw, ref_kind, ref):
+    """(13)+(14) closed by (15), on scalars: returns the derivatives of
+    (e1, e2, e3, p, xd1, xd2); xd3 and the phase s need no state here."""
+    vs, ws = K.reference_twist(ref_kind, ref, s)
     nu_d, om_d = prm[P_RATE] * vs, prm[P_RATE] * ws
-    e1, e2, e3, p, xd1, xd2 = w[0], w[1], w[2], w[3], w[4], w[5]
     p_dot = -prm[P_K2] * p - e3 + e2 * xd1 - e1 * xd2
     om = om_d + p
     nu = prm[P_K1] * e1 + prm[P_VD] * K.switch(e1, sw, prm[P_EPS])
@@ -38,38 +38,42 @@ def _deriv(w, prm, sw, ref_kind, ref, out):
         nu = min(prm[P_VMAX], max(-prm[P_VMAX], nu))
     if prm[P_WMAX] > 0.0:
         om = min(prm[P_WMAX], max(-prm[P_WMAX], om))
-    r = K.error_rhs(e1, e2, e3, xd1, xd2, nu, om, nu_d, om_d, prm[P_D])
-    out[0], out[1], out[2] = r[0], r[1], r[2]
-    out[3] = p_dot
-    out[4], out[5], out[6] = r[3], r[4], r[5]
-    out[7] = prm[P_RATE]
+    d = prm[P_D]
+    return (-d * (nu - nu_d) + e2 * om + xd2 * (om - om_d), -e1 * om - xd1 * (om - om_d),
+            om - om_d, p_dot, -d * nu_d + xd2 * om_d, -xd1 * om_d)
 
 
 @njit(cache=True)
 def _one_run(prm, sw, ref_kind, ref, dt, n_steps, threshold, final):
-    w = np.empty(8)
-    w[0], w[1], w[2], w[3] = prm[P_E1], prm[P_E2], prm[P_E3], prm[P_P0]
-    w[4], w[5], w[6], w[7] = prm[P_XD1], prm[P_XD2], prm[P_XD3], 0.0
-    ks = np.zeros((4, 8))
-    tmp = np.empty(8)
+    e1, e2, e3, p = prm[P_E1], prm[P_E2], prm[P_E3], prm[P_P0]
+    xd1, xd2 = prm[P_XD1], prm[P_XD2]
+    rate, h = prm[P_RATE], 0.5 * dt
     last_above = 0.0
+    th2 = threshold * threshold
     for i in range(n_steps):
-        if not (w[0] * w[0] + w[1] * w[1] + w[2] * w[2] < threshold * threshold):
+        if not (e1 * e1 + e2 * e2 + e3 * e3 < th2):
             last_above = (i + 1) * dt
-            if not (abs(w[0]) + abs(w[1]) + abs(w[2]) + abs(w[3]) < 1e6):
+            if not (abs(e1) + abs(e2) + abs(e3) + abs(p) < 1e6):
                 last_above = math.inf
                 break
-        for stage in range(4):
-            a = 0.0 if stage == 0 else (0.5 if stage < 3 else 1.0)
-            for j in range(8):
-                tmp[j] = w[j] + a * dt * ks[stage - 1, j] if stage else w[j]
-            _deriv(tmp, prm, sw, ref_kind, ref, ks[stage])
-        for j in range(8):
-            w[j] += dt / 6.0 * (ks[0, j] + 2.0 * ks[1, j] + 2.0 * ks[2, j] + ks[3, j])
-    if not (w[0] * w[0] + w[1] * w[1] + w[2] * w[2] < threshold * threshold):
+        s = i * dt * rate
+        k1 = _deriv(e1, e2, e3, p, xd1, xd2, s, prm, sw, ref_kind, ref)
+        k2 = _deriv(e1 + h * k1[0], e2 + h * k1[1], e3 + h * k1[2], p + h * k1[3],
+                    xd1 + h * k1[4], xd2 + h * k1[5], s + h * rate, prm, sw, ref_kind, ref)
+        k3 = _deriv(e1 + h * k2[0], e2 + h * k2[1], e3 + h * k2[2], p + h * k2[3],
+                    xd1 + h * k2[4], xd2 + h * k2[5], s + h * rate, prm, sw, ref_kind, ref)
+        k4 = _deriv(e1 + dt * k3[0], e2 + dt * k3[1], e3 + dt * k3[2], p + dt * k3[3],
+                    xd1 + dt * k3[4], xd2 + dt * k3[5], s + dt * rate, prm, sw, ref_kind, ref)
+        c = dt / 6.0
+        e1 += c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+        e2 += c * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+        e3 += c * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+        p += c * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+        xd1 += c * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+        xd2 += c * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
+    if not (e1 * e1 + e2 * e2 + e3 * e3 < th2):
         last_above = math.inf
-    for j in range(4):
-        final[j] = w[j]
+    final[0], final[1], final[2], final[3] = e1, e2, e3, p
     return last_above
 
 
