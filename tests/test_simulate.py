@@ -10,16 +10,6 @@ from visservo import config, kernels, loop, simulate
 from visservo.controllers import PaperController
 
 
-@pytest.fixture
-def figure8():
-    return config.load("figure8")
-
-
-@pytest.fixture
-def paper():
-    return config.load("paper")
-
-
 def _error_twin(cfg: config.Config) -> config.Config:
     """The error-mode config starting from the same e, xd and p as cfg's physical start."""
     y = simulate.initial_state(cfg, PaperController.from_config(cfg.controller),
