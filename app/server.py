@@ -61,7 +61,12 @@ def serve_main(args: argparse.Namespace) -> int:
         print(f"visservo: serving on http://{args.host}:{demo.port}"
               + (f" (headless for {duration:g} s)" if duration else " - Ctrl-C to stop"),
               flush=True)
-        stop.wait(duration)  # wakes at once on a signal
+        # Poll: a signal may land on another thread, and then the main thread only runs
+        # the Python handler once it wakes up by itself.
+        deadline = None if duration is None else time.monotonic() + duration
+        while not stop.wait(0.05):
+            if deadline is not None and time.monotonic() >= deadline:
+                break
     finally:
         t0 = time.perf_counter()
         demo.stop()
