@@ -27,6 +27,7 @@ from app.sim_thread import COL, SimThread, world_distance
 from visservo import config
 from visservo.camera import world_to_image
 from visservo.config import Config, ConfigError
+from visservo.controllers import lyapunov
 from visservo.references import lap_time, path_points, reference_from_config
 from visservo.render import CameraView, background, render_camera_view
 
@@ -354,6 +355,5 @@ def _e_norm(row: np.ndarray) -> float:
 
 
 def _lyap(cols: np.ndarray) -> Any:
-    """V = (e1² + e2² + e3² + p²) / 2 of a row, or of columns (rows transposed)."""
-    e1, e2, e3, p = (cols[COL[n]] for n in ("e1", "e2", "e3", "p"))
-    return 0.5 * (e1 ** 2 + e2 ** 2 + e3 ** 2 + p ** 2)
+    """The paper's V of a row, or of columns (rows transposed)."""
+    return lyapunov(*(cols[COL[n]] for n in ("e1", "e2", "e3", "p")))

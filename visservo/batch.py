@@ -142,7 +142,7 @@ def sweep(cfg: Config, x_axis: str, y_axis: str, duration: float, threshold: flo
         raise ConfigError(f"sweep axes must differ (both are {xs_}.{xk})")
     settle = np.empty((ys.size, xs.size))
     for j, yv in enumerate(ys):  # a row at a time, for the progress bar
-        row_cfg = cfg.replace(**{ys_: {yk: float(yv)}})
+        row_cfg = _with(cfg, ys_, yk, yv)
         cfgs = [_with(row_cfg, xs_, xk, xv) for xv in xs]
         settle[j], _ = run_batch(cfgs, duration, threshold)
         if progress:

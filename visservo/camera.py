@@ -11,7 +11,6 @@ import math
 
 import numpy as np
 
-from visservo import kernels as K
 from visservo.config import CameraConfig
 
 
@@ -72,5 +71,5 @@ def floor_footprint(cam: CameraConfig) -> np.ndarray:
     return np.stack([X, Y], axis=1)
 
 
-__all__ = ["K", "camera_array", "world_to_image", "image_to_world", "image_to_pixel",
+__all__ = ["camera_array", "world_to_image", "image_to_world", "image_to_pixel",
            "pixel_to_image", "corner_origin", "chained_from_image", "floor_footprint"]

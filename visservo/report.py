@@ -63,18 +63,8 @@ def write_csv(res: SimResult, path: Path) -> None:
 
 def write_summary(res: SimResult, path: Path) -> dict:
     s = summary(res)
-    path.write_text(json.dumps(s, indent=2, allow_nan=False if _all_finite(s) else True) + "\n")
+    path.write_text(json.dumps(s, indent=2) + "\n")
     return s
-
-
-def _all_finite(obj) -> bool:
-    if isinstance(obj, float):
-        return math.isfinite(obj)
-    if isinstance(obj, dict):
-        return all(_all_finite(v) for v in obj.values())
-    if isinstance(obj, list):
-        return all(_all_finite(v) for v in obj)
-    return True
 
 
 def _title(res: SimResult) -> str:
