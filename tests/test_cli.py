@@ -29,7 +29,7 @@ def test_run_physical_writes_files_and_columns(tmp_path):
     assert t[-1] == pytest.approx(20.0, abs=0.02)
     s = json.loads((out / "summary.json").read_text())
     assert s["config"]["camera"]["d"] == 0.3
-    assert set(s["config"]) == {"camera", "controller", "reference", "robot", "sim"}
+    assert set(s["config"]) == {"camera", "controller", "reference", "robot", "sim", "vision"}
     assert s["final_world_distance"] < 0.1
     assert "final_heading_error" in s and "settle_time" in s
     for fig in ("errors", "inputs", "lyapunov", "world", "image"):

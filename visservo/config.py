@@ -25,9 +25,9 @@ class ConfigError(ValueError):
 def spec(default: Any, *, lo: float | None = None, hi: float | None = None,
          lo_open: bool = False, choices: tuple[str, ...] | None = None,
          integer: bool = False, help: str = "") -> Any:
-    """A dataclass field with its allowed range and a help text."""
+    """A dataclass field with its allowed range and a help text (a bool default: a switch)."""
     meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices,
-            "integer": integer, "help": help}
+            "integer": integer, "boolean": isinstance(default, bool), "help": help}
     return field(default=default, metadata=meta)
 
 
@@ -141,12 +141,32 @@ class SimConfig:
     record_dt: float = spec(0.01, lo=1e-6, hi=10.0, help="interval between recorded rows, s")
 
 
+@dataclass(frozen=True)
+class VisionConfig:
+    """How the robot is measured: the simulation's truth, or found in the rendered image."""
+
+    measurement: str = spec("truth", choices=("truth", "vision"),
+                            help="truth: image coordinates from the model; vision: the robot's "
+                                 "marker found in the rendered frame (needs sim.control_rate, "
+                                 "the camera's frame rate)")
+    latency_frames: int = spec(0, lo=0, hi=30, integer=True,
+                               help="vision: frames between exposure and use")
+    pixel_noise: float = spec(0.0, lo=0.0, hi=50.0, help="vision: centroid noise sigma, pixels")
+    quantize: bool = spec(False, help="vision: round the centroid to whole pixels")
+    theta_noise: float = spec(0.0, lo=0.0, hi=1.0, help="angle sensor noise sigma, rad")
+    seed: int = spec(0, lo=0, hi=2**31 - 1, integer=True, help="vision: noise seed")
+    lost_hold: float = spec(0.5, lo=0.0, hi=10.0,
+                            help="vision: seconds the last command is held when the robot "
+                                 "is out of view; then it stops until seen again")
+
+
 SECTIONS: dict[str, type] = {
     "camera": CameraConfig,
     "controller": ControllerConfig,
     "reference": ReferenceConfig,
     "robot": RobotConfig,
     "sim": SimConfig,
+    "vision": VisionConfig,
 }
 
 
@@ -159,6 +179,7 @@ class Config:
     reference: ReferenceConfig = ReferenceConfig()
     robot: RobotConfig = RobotConfig()
     sim: SimConfig = SimConfig()
+    vision: VisionConfig = VisionConfig()
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         return {name: dataclasses.asdict(getattr(self, name)) for name in SECTIONS}
@@ -174,6 +195,10 @@ class Config:
 def _check_value(section: str, f: dataclasses.Field, value: Any) -> Any:
     key = f"{section}.{f.name}"
     m = f.metadata
+    if m["boolean"]:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r}: must be true or false")
+        return value
     if m["choices"] is not None:
         if not isinstance(value, str) or value not in m["choices"]:
             raise ConfigError(f"{key} = {value!r}: must be one of {', '.join(m['choices'])}")
@@ -218,6 +243,10 @@ def _check_consistency(cfg: Config) -> None:
     if cfg.sim.record_dt < cfg.sim.dt:
         raise ConfigError(f"sim.record_dt = {cfg.sim.record_dt:g}: must be >= sim.dt "
                           f"({cfg.sim.dt:g})")
+    if cfg.vision.measurement == "vision" and (cfg.sim.mode != "physical"
+                                               or cfg.sim.control_rate <= 0):
+        raise ConfigError("vision.measurement = 'vision' needs sim.mode = 'physical' and "
+                          "sim.control_rate > 0 (the camera's frame rate)")
     if cfg.sim.control_rate > 0 and 1.0 / cfg.sim.control_rate < cfg.sim.dt:
         raise ConfigError(f"sim.control_rate = {cfg.sim.control_rate:g}: its period must "
                           f"be >= sim.dt ({cfg.sim.dt:g} s)")
@@ -322,6 +351,8 @@ def to_toml(cfg: Config) -> str:
 
 
 def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, float):

@@ -63,6 +63,12 @@ TR_X, TR_Y, TR_TH, TR_XD, TR_YD, TR_THD, TR_NUD, TR_X1, TR_X2, TR_X3 = range(10)
 N_TRUTH = 10
 
 STATUS_OK, STATUS_DIVERGED = 0, 1
+# The measurement handed to run_loop for its control instants: meas[0] says which.
+# truth: the model's image coordinates; measured: meas[1:4] = (m1, m2, theta) as the
+# camera and the angle sensor gave them; lost: the robot is out of view, apply the
+# command meas[4:6] and leave the law's state alone.
+MEAS_TRUTH, MEAS_MEASURED, MEAS_LOST = 0, 1, 2
+N_MEAS = 6
 DIVERGENCE_LIMIT = 1e6
 
 
@@ -100,6 +106,14 @@ def observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth):
     truth[TR_XD], truth[TR_YD], truth[TR_THD] = Xd, Yd, thd
     truth[TR_NUD] = nu_d
     truth[TR_X1], truth[TR_X2], truth[TR_X3] = x1, x2, x3
+
+
+@jit_inline
+def use_measurement(meas, theta0_known, obs):
+    """Replace the robot's part of obs by a measurement (m1, m2, theta)."""
+    x1, x2, x3 = chained(meas[1], meas[2], meas[3], theta0_known)
+    obs[OBS_E1], obs[OBS_E2], obs[OBS_E3] = x1 - obs[OBS_XD1], x2 - obs[OBS_XD2], x3 - obs[OBS_XD3]
+    obs[OBS_M1], obs[OBS_M2], obs[OBS_THETA] = meas[1], meas[2], meas[3]
 
 
 @jit_inline
@@ -168,12 +182,13 @@ def finite_and_bounded(y):
 
 @jit
 def run_loop(mode, y, t0, dt, n_steps, hold_steps, rec_every, law, lprm, v_max, w_max,
-             cam, theta0_known, d, ref_kind, ref, rate, out):
+             cam, theta0_known, d, ref_kind, ref, rate, meas, out):
     """Advance y (in place) by n_steps RK4 steps of dt; record every rec_every steps.
 
     hold_steps = 0: the law is evaluated at every RK4 stage (continuous control).
     hold_steps = n: sample-and-hold, the law is evaluated every n steps and its
     command held; its own state z advances by forward Euler over the period.
+    meas (see MEAS_*) replaces the model's view of the robot at the control instants.
     Rows go to out (at most out.shape[0]). Returns (rows written, steps done, status).
     """
     obs = np.zeros(N_OBS)
@@ -186,11 +201,20 @@ def run_loop(mode, y, t0, dt, n_steps, hold_steps, rec_every, law, lprm, v_max, 
     for i in range(n_steps + 1):
         t = t0 + i * dt
         sample = held and i % hold_steps == 0 and i < n_steps
-        if sample or (i % rec_every == 0 and n_rows < out.shape[0]):
+        rec = i % rec_every == 0 and n_rows < out.shape[0]
+        if sample or rec:
             observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth)
         if sample:
-            v_h, w_h, dz0, dz1 = command(law, lprm, y, obs, v_max, w_max)
-        if i % rec_every == 0 and n_rows < out.shape[0]:
+            if meas[0] == MEAS_LOST:
+                v_h, w_h, dz0, dz1 = meas[4], meas[5], 0.0, 0.0
+            elif meas[0] == MEAS_MEASURED:
+                use_measurement(meas, theta0_known, obs)
+                v_h, w_h, dz0, dz1 = command(law, lprm, y, obs, v_max, w_max)
+                if rec:  # the record shows the truth
+                    observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth)
+            else:
+                v_h, w_h, dz0, dz1 = command(law, lprm, y, obs, v_max, w_max)
+        if rec:
             if held:
                 nu, om = v_h, w_h
             else:

@@ -166,3 +166,43 @@ def render_camera_view(cam: CameraConfig, view: CameraView,
     _draw_robot(img, cam, view.robot, radius, ghost=False)
     _draw_hud(img, view.t, view.e_norm)
     return img
+
+
+# -- the frame the camera records (what vision measures): floor, grid and the robot only --
+MARKER = (255, 140, 0)  # the robot's disc: the one strongly red-not-blue thing on the floor
+_frame_cache: OrderedDict[CameraConfig, np.ndarray] = OrderedDict()
+
+
+def floor_frame(cam: CameraConfig) -> np.ndarray:
+    """The empty floor as the camera records it (no overlays); cached per camera."""
+    img = _frame_cache.get(cam)
+    if img is None:
+        img = np.empty((cam.height, cam.width, 3), np.uint8)
+        img[:] = FLOOR
+        _draw_grid(img, cam)
+        img.setflags(write=False)
+        _frame_cache[cam] = img
+        while len(_frame_cache) > _CACHE_SIZE:
+            _frame_cache.popitem(last=False)
+    return img
+
+
+def camera_frame(cam: CameraConfig, X: float, Y: float, theta: float) -> np.ndarray:
+    """The recorded frame (H x W x 3 uint8 RGB) with the robot at world pose (X, Y, theta).
+
+    The disc is drawn anti-aliased at 1/16 pixel, so its centroid carries sub-pixel
+    information; a white nose shows the heading (vision ignores it).
+    """
+    img = floor_frame(cam).copy()
+    m1, m2 = world_to_image(cam, X, Y)
+    col, row = image_to_pixel(cam, m1, m2)
+    if not (math.isfinite(col) and math.isfinite(row)) or abs(col) > 1e5 or abs(row) > 1e5:
+        return img
+    r = ROBOT_RADIUS_M * cam.alpha1 * cam.focal_px
+    c16 = (int(round(col * 16)), int(round(row * 16)))
+    phi = theta - cam.theta0
+    nose = (int(round((col + 1.6 * r * math.cos(phi)) * 16)),
+            int(round((row - 1.6 * r * math.sin(phi)) * 16)))
+    cv2.line(img, c16, nose, ROBOT_EDGE, 3, cv2.LINE_AA, shift=4)
+    cv2.circle(img, c16, int(round(r * 16)), MARKER, -1, cv2.LINE_AA, shift=4)
+    return img

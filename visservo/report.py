@@ -10,6 +10,7 @@ import numpy as np
 
 from visservo.camera import floor_footprint, image_to_world, pixel_to_image
 from visservo.simulate import SimResult
+from visservo.vision import stability_bound_eps
 
 SETTLE_THRESHOLD = 1e-2
 
@@ -50,8 +51,30 @@ def summary(res: SimResult) -> dict:
         dist = np.hypot(res["X"] - res["Xd"], res["Y"] - res["Yd"])
         out["final_world_distance"] = float(dist[-1])
         out["final_heading_error"] = wrap_angle(float(res["theta"][-1] - res["thetad"][-1]))
+    c = res.config
+    if res.control_period > 0 and c.controller.kind == "paper" and c.controller.switch == "sat":
+        bound = stability_bound_eps(c.camera.d, c.controller.Vd, c.controller.k1,
+                                    res.control_period)
+        out["sat_eps_stability_bound"] = bound if math.isfinite(bound) else None
+        out["sat_eps_above_bound"] = bool(c.controller.eps > bound)
+    if res.frames is not None:
+        out.update(vision_summary(res.frames))
     out.update(res.extra)
     out["config"] = res.config.to_dict()
+    return out
+
+
+def vision_summary(frames: dict[str, np.ndarray]) -> dict:
+    """What vision saw: frames, frames without the robot, and the measurement error."""
+    lost = frames["lost"]
+    err = np.hypot(frames["col"] - frames["true_col"], frames["row"] - frames["true_row"])[~lost]
+    out = {"vision_frames": int(lost.size), "vision_frames_lost": int(lost.sum()),
+           "robot_out_of_view": bool(lost.any()),
+           "robot_out_of_view_at_end": bool(lost[-1]) if lost.size else False,
+           "measurement_error_px_median": float(np.median(err)) if err.size else None,
+           "measurement_error_px_max": float(err.max()) if err.size else None}
+    if lost.any():
+        out["first_lost_at"] = float(frames["t"][lost][0])
     return out
 
 
@@ -59,6 +82,13 @@ def write_csv(res: SimResult, path: Path) -> None:
     names = res.columns()
     table = np.column_stack([res[n] for n in names])
     np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt="%.10g")
+
+
+def write_frames_csv(frames: dict[str, np.ndarray], path: Path) -> None:
+    """Vision, one row per camera frame: the true and the measured (used) centroid, pixels."""
+    names = ["t", "true_col", "true_row", "col", "row", "lost"]
+    table = np.column_stack([frames[n].astype(float) for n in names])
+    np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt="%.8g")
 
 
 def write_summary(res: SimResult, path: Path) -> dict:
@@ -174,6 +204,8 @@ def _save(fig, path: Path) -> Path:
 def write_all(res: SimResult, out_dir: Path, figures: bool = True) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     write_csv(res, out_dir / "run.csv")
+    if res.frames is not None:
+        write_frames_csv(res.frames, out_dir / "frames.csv")
     s = write_summary(res, out_dir / "summary.json")
     if figures:
         write_figures(res, out_dir)

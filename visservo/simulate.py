@@ -20,6 +20,7 @@ from visservo.camera import camera_array
 from visservo.config import Config
 from visservo.controllers import Controller, controller_from_config, lyapunov
 from visservo.references import Reference, reference_from_config
+from visservo.vision import VisionSensor
 
 MODES = {"error": K.MODE_ERROR, "physical": K.MODE_PHYSICAL}
 WORLD_COLUMNS = ("X", "Y", "theta", "Xd", "Yd", "thetad")
@@ -94,6 +95,7 @@ class SimResult:
     status: str = "ok"
     message: str = ""
     extra: dict = field(default_factory=dict)
+    frames: dict[str, np.ndarray] | None = None  # vision: one entry per camera frame
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.data[name]
@@ -129,9 +131,11 @@ class Stepper:
     def __init__(self, cfg: Config, controller: Controller | None = None) -> None:
         self.controller = controller or controller_from_config(cfg.controller, cfg.camera)
         self._law_cfg = (cfg.controller, cfg.camera)
+        self.sensor: VisionSensor | None = None
         self.configure(cfg)
         self.y = initial_state(cfg, self.controller, self.reference)
         self.t = 0.0
+        self._last_command = (0.0, 0.0)
 
     def configure(self, cfg: Config, controller: Controller | None = None) -> None:
         """Take new parameters; the state (pose, p, reference phase, t) carries on."""
@@ -148,6 +152,12 @@ class Stepper:
         self._ref = self.reference.array
         law = self.controller.law
         self._run = loop.run_loop if isinstance(law, CPUDispatcher) else _PY_RUN_LOOP
+        if cfg.vision.measurement != "vision":
+            self.sensor = None
+        elif self.sensor is None:
+            self.sensor = VisionSensor(cfg.vision)
+        else:
+            self.sensor.configure(cfg.vision)
 
     def steps_for(self, duration: float) -> int:
         """Steps covering duration, rounded to whole control periods."""
@@ -162,15 +172,42 @@ class Stepper:
         Rows are taken every rec_every steps, the first at the current time.
         """
         n = self.steps_for(duration)
+        if self.sensor is not None:
+            return self._advance_with_vision(n)
+        return self._run_steps(n, _TRUTH)
+
+    def _run_steps(self, n: int, meas: np.ndarray) -> tuple[np.ndarray, str]:
         out = np.empty((n // self.rec_every + 1, loop.N_COL))
         c = self.cfg
         n_rows, done, status = self._run(
             MODES[c.sim.mode], self.y, self.t, self.dt, n, self.hold_steps, self.rec_every,
             self.controller.law, self.controller.params, c.controller.v_max,
             c.controller.omega_max, self._cam, c.camera.theta0, c.camera.d,
-            self.reference.kind, self._ref, c.reference.rate, out)
+            self.reference.kind, self._ref, c.reference.rate, meas, out)
         self.t += done * self.dt
         return out[:n_rows], ("ok" if status == loop.STATUS_OK else "diverged")
+
+    def _advance_with_vision(self, n: int) -> tuple[np.ndarray, str]:
+        """One camera frame per control period: render, detect, then run the period."""
+        chunks, status = [], "ok"
+        v_col, w_col = loop.COLUMNS.index("v"), loop.COLUMNS.index("omega")
+        for _ in range(n // self.hold_steps):
+            meas = self.sensor.measure(self.cfg.camera, self.y[0], self.y[1], self.y[2],
+                                       self.t, self._last_command)
+            rows, status = self._run_steps(self.hold_steps, meas)
+            if chunks and len(rows) and rows[0, 0] <= chunks[-1][-1, 0]:
+                rows = rows[1:]  # the period's first row repeats the last one
+            if len(rows):
+                chunks.append(rows)
+                self._last_command = (rows[-1, v_col], rows[-1, w_col])
+            if status != "ok":
+                break
+        if not chunks:
+            return self._run_steps(0, _TRUTH)
+        return np.concatenate(chunks), status
+
+
+_TRUTH = np.zeros(loop.N_MEAS)
 
 
 def rows_to_data(rows: np.ndarray) -> dict[str, np.ndarray]:
@@ -188,4 +225,6 @@ def simulate(cfg: Config, controller: Controller | None = None,
         f"the state became non-finite or exceeded {loop.DIVERGENCE_LIMIT:g} "
         f"at t = {stepper.t:.3f} s")
     period = 1.0 / cfg.sim.control_rate if cfg.sim.control_rate > 0 else 0.0
-    return SimResult(cfg, rows_to_data(rows), stepper.dt, period, status, message)
+    frames = stepper.sensor.log.arrays() if stepper.sensor is not None else None
+    return SimResult(cfg, rows_to_data(rows), stepper.dt, period, status, message,
+                     frames=frames)
