@@ -49,6 +49,19 @@ def build_parser() -> argparse.ArgumentParser:
                      help="simulated time in seconds (overrides sim.duration)")
     run.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
     run.add_argument("--no-figures", action="store_true", help="write only run.csv and summary.json")
+    run.add_argument("--video", action="store_true",
+                     help="also write camera.mp4, the camera view of the run (physical mode)")
+    run.add_argument("--reference", metavar="FILE.csv",
+                     help="repeat a recording made with visservo teach (sets reference.kind = "
+                          "recorded and reference.file)")
+
+    teach = sub.add_parser("teach", help="drive the robot open loop and record what the "
+                                         "camera sees, as a reference to repeat")
+    _add_config_args(teach, "figure8")
+    teach.add_argument("--drive", required=True, metavar="V,OMEGA,S;...",
+                       help="segments of constant speed (m/s) and turn rate (rad/s), e.g. "
+                            "'0.3,0.4,8;0.3,-0.4,8'")
+    teach.add_argument("--out", required=True, metavar="FILE.csv", help="the recording to write")
 
     cmp_ = sub.add_parser("compare", help="run several control laws on the same reference and "
                                           "write compare.csv, summary.json and figures")
@@ -87,7 +100,25 @@ def _overrides(args: argparse.Namespace) -> list[str]:
     extra = list(args.overrides)
     if getattr(args, "duration", None) is not None and args.command in ("run", "compare", "sweep"):
         extra.append(f"sim.duration={args.duration}")
+    if getattr(args, "reference", None):
+        extra += ["reference.kind=recorded", f"reference.file={_toml_string(args.reference)}"]
     return extra
+
+
+def _toml_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def cmd_teach(args: argparse.Namespace) -> int:
+    from visservo.recording import parse_drive, save_recording, teach
+
+    segments = parse_drive(args.drive)
+    cfg = config.load(args.preset, args.config, _overrides(args))
+    rec = teach(cfg, segments)
+    note = f"camera d={cfg.camera.d:g} theta0={cfg.camera.theta0:g} (for reference only)"
+    save_recording(args.out, rec, note)
+    print(f"recorded {rec.t.size} frames over {rec.duration:.2f} s to {args.out}")
+    return 0
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -96,7 +127,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     cfg = config.load(args.preset, args.config, _overrides(args))
     res = simulate(cfg)
-    s = write_all(res, Path(args.out), figures=not args.no_figures)
+    s = write_all(res, Path(args.out), figures=not args.no_figures, video=args.video)
     settle = s["settle_time"]
     line = (f"{args.preset or 'config'}: {s['duration']:g} s simulated, final |e| = "
             f"{s['final_e_norm']:.3g}, |e| < {s['settle_threshold']:g} after "
@@ -105,7 +136,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         line += (f", world distance {100 * s['final_world_distance']:.2f} cm, heading "
                  f"{abs(s['final_heading_error']) * 57.29578:.2f} deg")
     print(line)
-    print(f"wrote {args.out}/run.csv, summary.json" + ("" if args.no_figures else " and figures"))
+    print(f"wrote {args.out}/run.csv, summary.json, config.toml"
+          + ("" if args.no_figures else ", figures") + (", camera.mp4" if args.video else ""))
+    if not s["assumption1_holds"]:
+        print(f"visservo: note: Vd = {res.config.controller.Vd:g} is below the reference's "
+              f"largest speed {s['reference_max_nud']:.3g} m/s (Assumption 1 fails)",
+              file=sys.stderr)
     if res.status != "ok":
         print(f"visservo: warning: {res.message}", file=sys.stderr)
     return 0
@@ -161,8 +197,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    handler = {"run": cmd_run, "compare": cmd_compare, "sweep": cmd_sweep, "presets": cmd_presets,
-               "serve": cmd_serve}[args.command]
+    handler = {"run": cmd_run, "compare": cmd_compare, "sweep": cmd_sweep, "teach": cmd_teach,
+               "presets": cmd_presets, "serve": cmd_serve}[args.command]
     try:
         return handler(args)
     except ConfigError as exc:

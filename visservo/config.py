@@ -98,8 +98,10 @@ class ControllerConfig:
 class ReferenceConfig:
     """The reference robot: a world path with its speed and turn rate in closed form."""
 
-    kind: str = spec("figure8", choices=("constant", "circle", "figure8"),
-                     help="constant (nu_d, omega_d), circle, or figure8")
+    kind: str = spec("figure8", choices=("constant", "circle", "figure8", "recorded"),
+                     help="constant (nu_d, omega_d), circle, figure8, or recorded (file)")
+    file: str = spec("", help="recorded: a recording (CSV t,m1,m2,theta) made with "
+                              "visservo teach")
     rate: float = spec(1.0, lo=0.0, lo_open=True, hi=100.0,
                        help="time scale of the reference: 2 runs it twice as fast")
     speed: float = spec(0.3, lo=-1e3, hi=1e3, help="constant/circle: nu_d, m/s")
@@ -199,6 +201,10 @@ def _check_value(section: str, f: dataclasses.Field, value: Any) -> Any:
         if not isinstance(value, bool):
             raise ConfigError(f"{key} = {value!r}: must be true or false")
         return value
+    if m["choices"] is None and isinstance(f.default, str):
+        if not isinstance(value, str) or len(value) > 4096 or "\x00" in value:
+            raise ConfigError(f"{key} = {value!r}: must be a text (a file path)")
+        return value
     if m["choices"] is not None:
         if not isinstance(value, str) or value not in m["choices"]:
             raise ConfigError(f"{key} = {value!r}: must be one of {', '.join(m['choices'])}")
@@ -243,6 +249,12 @@ def _check_consistency(cfg: Config) -> None:
     if cfg.sim.record_dt < cfg.sim.dt:
         raise ConfigError(f"sim.record_dt = {cfg.sim.record_dt:g}: must be >= sim.dt "
                           f"({cfg.sim.dt:g})")
+    if cfg.reference.kind == "recorded":
+        if not cfg.reference.file:
+            raise ConfigError("reference.kind = 'recorded' needs reference.file (a recording)")
+        from visservo.references import reference_from_config
+
+        reference_from_config(cfg.reference, cfg.camera)  # a bad file fails here (cached)
     if cfg.vision.measurement == "vision" and (cfg.sim.mode != "physical"
                                                or cfg.sim.control_rate <= 0):
         raise ConfigError("vision.measurement = 'vision' needs sim.mode = 'physical' and "

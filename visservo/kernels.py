@@ -20,7 +20,7 @@ jit_inline = njit(cache=True, inline="always")
 # switch kinds for s(e1) in (15)
 SGN, SAT, TANH = 0, 1, 2
 # reference kinds
-REF_CONSTANT, REF_CIRCLE, REF_FIGURE8 = 0, 1, 2
+REF_CONSTANT, REF_CIRCLE, REF_FIGURE8, REF_TABLE = 0, 1, 2, 3
 # simulation modes
 MODE_ERROR, MODE_PHYSICAL = 0, 1
 
@@ -139,13 +139,31 @@ def figure8_heading(dX: float, dY: float) -> float:
 
 
 @jit
+def table_sample(prm: np.ndarray, s: float):
+    n, h = int(prm[0]), prm[1]
+    q = max(0.0, s / h)
+    i = min(int(q), n - 1)
+    if i >= n - 1:
+        b = 2 + 5 * (n - 1)
+        return prm[b], prm[b + 1], prm[b + 2], 0.0, 0.0
+    f = q - i
+    a = 2 + 5 * i
+    out0 = prm[a] + f * (prm[a + 5] - prm[a])
+    out1 = prm[a + 1] + f * (prm[a + 6] - prm[a + 1])
+    out2 = prm[a + 2] + f * (prm[a + 7] - prm[a + 2])
+    out3 = prm[a + 3] + f * (prm[a + 8] - prm[a + 3])
+    out4 = prm[a + 4] + f * (prm[a + 9] - prm[a + 4])
+    return out0, out1, out2, out3, out4
+
+
+@jit
 def reference_twist(kind: int, prm: np.ndarray, s: float) -> tuple[float, float]:
     """(nu_d, omega_d) per unit phase at phase s, without the pose (cheap for arcs)."""
     if kind == REF_CONSTANT:
         return prm[3], prm[4]
     if kind == REF_CIRCLE:
         return prm[3], prm[3] / prm[2]
-    _, _, _, v, w = reference_sample(kind, prm, s)
+    _, _, _, v, w = reference_sample(kind, prm, s)  # figure8, table
     return v, w
 
 
@@ -156,8 +174,12 @@ def reference_sample(kind: int, prm: np.ndarray, s: float):
     constant: prm = X0, Y0, theta0, v, omega (an arc or a line from a start pose)
     circle:   prm = cx, cy, R, v, phase0 (counter-clockwise)
     figure8:  prm = cx, cy, ax, ay, period; X = cx + ax sin(W s), Y = cy + ay sin(2 W s)
+    table:    prm = n, h, then n rows of (X, Y, theta, v, omega) at s = 0, h, 2h, ...,
+              linearly interpolated; after the last row the reference stands still.
     Returns (X, Y, theta, v, omega), theta continuous in s.
     """
+    if kind == REF_TABLE:
+        return table_sample(prm, s)
     if kind == REF_CONSTANT:
         x0, y0, th0, v, w = prm[0], prm[1], prm[2], prm[3], prm[4]
         th = th0 + w * s

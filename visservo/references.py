@@ -8,6 +8,7 @@ placed in the world through the camera.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -17,7 +18,8 @@ from visservo import kernels as K
 from visservo.camera import camera_array
 from visservo.config import CameraConfig, ReferenceConfig
 
-KINDS = {"constant": K.REF_CONSTANT, "circle": K.REF_CIRCLE, "figure8": K.REF_FIGURE8}
+KINDS = {"constant": K.REF_CONSTANT, "circle": K.REF_CIRCLE, "figure8": K.REF_FIGURE8,
+         "recorded": K.REF_TABLE}
 
 
 @dataclass(frozen=True)
@@ -27,7 +29,7 @@ class Reference:
     kind: int
     params: tuple[float, ...]
 
-    @property
+    @functools.cached_property
     def array(self) -> np.ndarray:
         return np.array(self.params, dtype=float)
 
@@ -52,9 +54,28 @@ def reference_from_config(ref: ReferenceConfig, cam: CameraConfig) -> Reference:
     if ref.kind == "constant":
         X, Y, th = constant_start_pose(ref, cam)
         return Reference(K.REF_CONSTANT, (X, Y, th, ref.speed, ref.omega))
+    if ref.kind == "recorded":
+        return Reference(K.REF_TABLE, _table(ref.file, cam))
     if ref.kind == "circle":
         return Reference(K.REF_CIRCLE, (ref.cx, ref.cy, ref.radius, ref.speed, -0.5 * math.pi))
     return Reference(K.REF_FIGURE8, (ref.cx, ref.cy, ref.ax, ref.ay, ref.period))
+
+
+@functools.lru_cache(maxsize=8)
+def _table_cached(path: str, mtime: float, cam: CameraConfig) -> tuple[float, ...]:
+    from visservo.recording import load_recording, reference_table
+
+    return reference_table(load_recording(path), cam)
+
+
+def _table(path: str, cam: CameraConfig) -> tuple[float, ...]:
+    import os
+
+    try:
+        mtime = os.stat(path).st_mtime
+    except OSError:
+        mtime = -1.0
+    return _table_cached(path, mtime, cam)
 
 
 def path_points(ref: Reference, duration: float, n: int = 400) -> np.ndarray:
@@ -66,6 +87,8 @@ def path_points(ref: Reference, duration: float, n: int = 400) -> np.ndarray:
 def lap_time(ref: Reference) -> float:
     """Time of one lap of a closed reference path at rate 1 (inf for a straight line)."""
     kind, p = ref.kind, ref.params
+    if kind == K.REF_TABLE:
+        return p[1] * (p[0] - 1)  # the recording's duration
     if kind == K.REF_FIGURE8:
         return p[4]
     if kind == K.REF_CIRCLE:

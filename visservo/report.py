@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from visservo.camera import floor_footprint, image_to_world, pixel_to_image
+from visservo.config import to_toml
 from visservo.simulate import SimResult
 from visservo.vision import stability_bound_eps
 
@@ -52,6 +53,9 @@ def summary(res: SimResult) -> dict:
         out["final_world_distance"] = float(dist[-1])
         out["final_heading_error"] = wrap_angle(float(res["theta"][-1] - res["thetad"][-1]))
     c = res.config
+    nud_max = float(np.max(np.abs(res["nud"])))
+    out["reference_max_nud"] = nud_max  # Assumption 1 asks Vd >= this
+    out["assumption1_holds"] = bool(c.controller.Vd >= nud_max)
     if res.control_period > 0 and c.controller.kind == "paper" and c.controller.switch == "sat":
         bound = stability_bound_eps(c.camera.d, c.controller.Vd, c.controller.k1,
                                     res.control_period)
@@ -201,9 +205,43 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def write_all(res: SimResult, out_dir: Path, figures: bool = True) -> dict:
+def write_video(res: SimResult, path: Path, fps: float = 25.0, speed: float = 1.0) -> Path:
+    """The camera view of the run as an MP4 (OpenCV's mp4v), fps frames per second."""
+    import cv2
+
+    from visservo.camera import world_to_image
+    from visservo.references import lap_time, path_points, reference_from_config
+    from visservo.render import CameraView, background, render_camera_view
+
+    cam = res.config.camera
+    ref = reference_from_config(res.config.reference, cam)
+    lap = lap_time(ref)
+    xy = path_points(ref, lap if math.isfinite(lap) else float(res.t[-1]), 300)
+    path_m = np.stack(world_to_image(cam, xy[:, 0], xy[:, 1]), axis=1)
+    bg = background(cam, path_m)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps,
+                             (cam.width, cam.height))
+    m = np.stack([res["m1"], res["m2"]], axis=1)
+    md = np.stack([res["md1"], res["md2"]], axis=1)
+    trail = max(1, int(10.0 / max(res.config.sim.record_dt, 1e-3)))
+    for t in np.arange(0.0, res.t[-1], speed / fps):
+        i = int(np.searchsorted(res.t, t))
+        view = CameraView(robot=(m[i, 0], m[i, 1], res["x3"][i]),
+                          ghost=(md[i, 0], md[i, 1], res["xd3"][i]),
+                          robot_trail=m[max(0, i - trail):i + 1:5],
+                          ghost_trail=md[max(0, i - trail):i + 1:5], path=path_m,
+                          t=float(res.t[i]), e_norm=float(res.e_norm[i]))
+        writer.write(render_camera_view(cam, view, bg)[:, :, ::-1])  # cv2 wants BGR
+    writer.release()
+    return path
+
+
+def write_all(res: SimResult, out_dir: Path, figures: bool = True, video: bool = False) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     write_csv(res, out_dir / "run.csv")
+    (out_dir / "config.toml").write_text(to_toml(res.config))  # --config takes it back
+    if video and res.has_world:
+        write_video(res, out_dir / "camera.mp4")
     if res.frames is not None:
         write_frames_csv(res.frames, out_dir / "frames.csv")
     s = write_summary(res, out_dir / "summary.json")
