@@ -7,6 +7,7 @@ m = 0; Oc is where the optical axis appears in m.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -17,7 +18,15 @@ from visservo.config import CameraConfig
 def camera_array(cam: CameraConfig) -> np.ndarray:
     """The kernels' camera parameter array for eq. (1)."""
     return np.array([cam.alpha1, cam.alpha2, cam.theta0, cam.px, cam.py, cam.oc1, cam.oc2,
-                     math.cos(cam.theta0), math.sin(cam.theta0)])
+                     math.cos(cam.theta0), math.sin(cam.theta0), cam.d_amplitude, cam.d_period])
+
+
+def camera_at(cam: CameraConfig, t: float) -> CameraConfig:
+    """The camera at time t (its d changes when d_amplitude is not 0)."""
+    if cam.d_amplitude == 0.0:
+        return cam
+    k = 1 + cam.d_amplitude * math.sin(2 * math.pi * t / cam.d_period)
+    return dataclasses.replace(cam, d=cam.d * k)
 
 
 def world_to_image(cam: CameraConfig, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -48,6 +48,9 @@ class CameraConfig:
     width: int = spec(640, lo=16, hi=4096, integer=True, help="image width, pixels")
     height: int = spec(480, lo=16, hi=4096, integer=True, help="image height, pixels")
     fov_deg: float = spec(60.0, lo=1.0, hi=170.0, help="horizontal field of view, degrees")
+    d_amplitude: float = spec(0.0, lo=0.0, hi=0.9,
+                              help="a camera moving up and down: d(t) = d (1 + a sin(2 pi t / T))")
+    d_period: float = spec(10.0, lo=0.1, hi=1e4, help="period T of that motion, s")
 
     @property
     def alpha1(self) -> float:
@@ -89,7 +92,8 @@ class ControllerConfig:
     d_hat_scale: float = spec(1.0, lo=0.0, lo_open=True, hi=100.0,
                               help="kanayama: assumed d_hat as a multiple of the true d (1: calibrated)")
     theta0_hat_error: float = spec(0.0, lo=-math.pi, hi=math.pi,
-                                   help="kanayama: error of the assumed theta0, rad")
+                                   help="error delta of the 'known' theta0 used by the "
+                                        "transform (and by kanayama), rad")
     gamma: float = spec(20.0, lo=0.0, lo_open=True, hi=1e4, help="adaptive: adaptation gain")
     theta_hat0: float = spec(1.0, lo=-1e3, hi=1e3, help="adaptive: initial estimate of 1/d")
 
@@ -115,6 +119,9 @@ class ReferenceConfig:
     ax: float = spec(1.5, lo=0.0, lo_open=True, hi=1e3, help="figure8: half-width along X, m")
     ay: float = spec(0.75, lo=0.0, lo_open=True, hi=1e3, help="figure8: half-height along Y, m")
     period: float = spec(20.0, lo=0.0, lo_open=True, hi=1e5, help="figure8: period, s")
+    on_image_origin: bool = spec(False, help="circle/figure8: centre the path on the floor "
+                                             "point seen at the image origin (breaks "
+                                             "Assumption 2 for a circle)")
 
 
 @dataclass(frozen=True)
@@ -246,6 +253,9 @@ def _check_consistency(cfg: Config) -> None:
     if cfg.sim.mode == "error" and cfg.camera.alpha_ratio != 1.0:
         raise ConfigError("camera.alpha_ratio must be 1 in error mode "
                           "(the error system (14) assumes alpha1 = alpha2 = d)")
+    if cfg.sim.mode == "error" and cfg.controller.theta0_hat_error != 0.0:
+        raise ConfigError("controller.theta0_hat_error needs sim.mode = 'physical' (the error "
+                          "system (14) is written with the true theta0)")
     if cfg.sim.record_dt < cfg.sim.dt:
         raise ConfigError(f"sim.record_dt = {cfg.sim.record_dt:g}: must be >= sim.dt "
                           f"({cfg.sim.dt:g})")

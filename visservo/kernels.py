@@ -33,9 +33,19 @@ OBS_M1, OBS_M2, OBS_MD1, OBS_MD2, OBS_THETA, OBS_THETAD = range(8, 14)
 OBS_RHOD = 14
 N_OBS = 15
 
-# Camera parameter array: alpha1, alpha2, theta0, px, py, oc1, oc2, cos theta0, sin theta0
+# Camera parameter array: alpha1, alpha2, theta0, px, py, oc1, oc2, cos theta0, sin theta0,
+# and a time-varying depth: d(t) = d (1 + amplitude sin(2 pi t / period)).
 CAM_A1, CAM_A2, CAM_TH0, CAM_PX, CAM_PY, CAM_OC1, CAM_OC2, CAM_C0, CAM_S0 = range(9)
-N_CAM = 9
+CAM_DAMP, CAM_DPER = 9, 10
+N_CAM = 11
+
+
+@jit
+def depth_factor(cam: np.ndarray, t: float) -> float:
+    """d(t) / d for a camera moving up and down (1 for a fixed camera)."""
+    if cam[CAM_DAMP] == 0.0:
+        return 1.0
+    return 1.0 + cam[CAM_DAMP] * math.sin(2.0 * math.pi * t / cam[CAM_DPER])
 
 # State vector layout (length 9). Physical mode: X, Y, theta in 0..2.
 # Error mode: e1, e2, e3, xd1, xd2, xd3 in 0..5. Both: controller state z0, z1 and

@@ -16,6 +16,8 @@ from numba.core.errors import NumbaExperimentalFeatureWarning
 from visservo.kernels import (
     CAM_A1,
     CAM_A2,
+    CAM_OC1,
+    CAM_OC2,
     CAM_TH0,
     MODE_PHYSICAL,
     N_OBS,
@@ -39,6 +41,7 @@ from visservo.kernels import (
     Y_Z0,
     Y_Z1,
     chained,
+    depth_factor,
     error_rhs,
     jit,
     jit_inline,
@@ -81,6 +84,11 @@ def observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth):
         X, Y, th = y[0], y[1], y[2]
         m1, m2 = world_to_image(X, Y, cam)
         md1, md2 = world_to_image(Xd, Yd, cam)
+        k = depth_factor(cam, t)
+        if k != 1.0:  # a moving camera scales the image about Oc
+            m1, m2 = cam[CAM_OC1] + k * (m1 - cam[CAM_OC1]), cam[CAM_OC2] + k * (m2 - cam[CAM_OC2])
+            md1 = cam[CAM_OC1] + k * (md1 - cam[CAM_OC1])
+            md2 = cam[CAM_OC2] + k * (md2 - cam[CAM_OC2])
         x1, x2, x3 = chained(m1, m2, th, theta0_known)
         xd1, xd2, xd3 = chained(md1, md2, thd, theta0_known)
     else:
@@ -92,10 +100,10 @@ def observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth):
         X = Y = Xd = Yd = math.nan
     # the reference's image-plane speed along its heading: nu_d (a1 cos^2 + a2 sin^2)
     if cam[CAM_A1] == cam[CAM_A2]:
-        obs[OBS_RHOD] = nu_d * cam[CAM_A1]
+        obs[OBS_RHOD] = nu_d * cam[CAM_A1] * depth_factor(cam, t)
     else:
         cd, sd = math.cos(thd - cam[CAM_TH0]), math.sin(thd - cam[CAM_TH0])
-        obs[OBS_RHOD] = nu_d * (cam[CAM_A1] * cd * cd + cam[CAM_A2] * sd * sd)
+        obs[OBS_RHOD] = nu_d * (cam[CAM_A1] * cd * cd + cam[CAM_A2] * sd * sd) * depth_factor(cam, t)
     obs[OBS_T] = t
     obs[OBS_E1], obs[OBS_E2], obs[OBS_E3] = x1 - xd1, x2 - xd2, x3 - xd3
     obs[OBS_XD1], obs[OBS_XD2], obs[OBS_XD3] = xd1, xd2, xd3
@@ -150,7 +158,8 @@ def rhs(mode, t, y, held, v_h, w_h, law, lprm, v_max, w_max, cam, theta0_known, 
         for j in range(3, 6):
             dy[j] = 0.0
     else:
-        r = error_rhs(y[0], y[1], y[2], y[3], y[4], nu, om, truth[TR_NUD], obs[OBS_WD], d)
+        r = error_rhs(y[0], y[1], y[2], y[3], y[4], nu, om, truth[TR_NUD], obs[OBS_WD],
+                      d * depth_factor(cam, t))
         for j in range(6):
             dy[j] = r[j]
     dy[Y_Z0] = dz0

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from visservo import kernels as K
-from visservo.camera import camera_array
+from visservo.camera import camera_array, image_to_world
 from visservo.config import CameraConfig, ReferenceConfig
 
 KINDS = {"constant": K.REF_CONSTANT, "circle": K.REF_CIRCLE, "figure8": K.REF_FIGURE8,
@@ -56,9 +56,12 @@ def reference_from_config(ref: ReferenceConfig, cam: CameraConfig) -> Reference:
         return Reference(K.REF_CONSTANT, (X, Y, th, ref.speed, ref.omega))
     if ref.kind == "recorded":
         return Reference(K.REF_TABLE, _table(ref.file, cam))
+    cx, cy = ref.cx, ref.cy
+    if ref.on_image_origin:
+        cx, cy = (float(v) for v in image_to_world(cam, 0.0, 0.0))
     if ref.kind == "circle":
-        return Reference(K.REF_CIRCLE, (ref.cx, ref.cy, ref.radius, ref.speed, -0.5 * math.pi))
-    return Reference(K.REF_FIGURE8, (ref.cx, ref.cy, ref.ax, ref.ay, ref.period))
+        return Reference(K.REF_CIRCLE, (cx, cy, ref.radius, ref.speed, -0.5 * math.pi))
+    return Reference(K.REF_FIGURE8, (cx, cy, ref.ax, ref.ay, ref.period))
 
 
 @functools.lru_cache(maxsize=8)

@@ -16,7 +16,7 @@ from numba.core.registry import CPUDispatcher
 
 from visservo import kernels as K
 from visservo import loop
-from visservo.camera import camera_array
+from visservo.camera import camera_array, camera_at
 from visservo.config import Config
 from visservo.controllers import Controller, controller_from_config, lyapunov
 from visservo.references import Reference, reference_from_config
@@ -149,6 +149,8 @@ class Stepper:
         self.dt, self.hold_steps = timing(cfg)
         self.rec_every = max(1, int(cfg.sim.record_dt / self.dt + 1e-9))
         self._cam = camera_array(cfg.camera)
+        # the theta0 the transform is told: the paper assumes it known (error 0)
+        self.theta0_known = cfg.camera.theta0 + cfg.controller.theta0_hat_error
         self._ref = self.reference.array
         law = self.controller.law
         self._run = loop.run_loop if isinstance(law, CPUDispatcher) else _PY_RUN_LOOP
@@ -182,7 +184,7 @@ class Stepper:
         n_rows, done, status = self._run(
             MODES[c.sim.mode], self.y, self.t, self.dt, n, self.hold_steps, self.rec_every,
             self.controller.law, self.controller.params, c.controller.v_max,
-            c.controller.omega_max, self._cam, c.camera.theta0, c.camera.d,
+            c.controller.omega_max, self._cam, self.theta0_known, c.camera.d,
             self.reference.kind, self._ref, c.reference.rate, meas, out)
         self.t += done * self.dt
         return out[:n_rows], ("ok" if status == loop.STATUS_OK else "diverged")
@@ -192,7 +194,7 @@ class Stepper:
         chunks, status = [], "ok"
         v_col, w_col = loop.COLUMNS.index("v"), loop.COLUMNS.index("omega")
         for _ in range(n // self.hold_steps):
-            meas = self.sensor.measure(self.cfg.camera, self.y[0], self.y[1], self.y[2],
+            meas = self.sensor.measure(camera_at(self.cfg.camera, self.t), self.y[0], self.y[1], self.y[2],
                                        self.t, self._last_command)
             rows, status = self._run_steps(self.hold_steps, meas)
             if chunks and len(rows) and rows[0, 0] <= chunks[-1][-1, 0]:
