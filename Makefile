@@ -25,6 +25,7 @@ paper: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py
 	$(BIN)/python benchmarks/bench_batch.py
+	$(BIN)/python benchmarks/bench_vision.py
 	$(BIN)/python benchmarks/bench_app.py
 
 clean:
