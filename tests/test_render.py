@@ -79,3 +79,15 @@ def test_render_is_fast(cam, path):
         render_camera_view(cam, view)
         times.append(time.perf_counter() - t0)
     assert np.median(times) < 2e-3
+
+
+def test_vision_overlay_shows_the_detection_and_the_lost_state(cam):
+    from visservo.render import DETECTED
+
+    plain = render_camera_view(cam, _view(cam, 0.0, 0.0))
+    col, row = 100.0, 120.0  # a detection away from the robot, to see it apart
+    seen = render_camera_view(cam, _view(cam, 0.0, 0.0, detected_px=(col, row)))
+    assert tuple(seen[120, 100]) == DETECTED and tuple(plain[120, 100]) != DETECTED
+    lost = render_camera_view(cam, _view(cam, 0.0, 0.0, lost=True))
+    band = (slice(cam.height - 44, cam.height - 12), slice(cam.width // 2 - 150, cam.width // 2 + 150))
+    assert np.mean(np.abs(lost[band].astype(int) - plain[band].astype(int))) > 10

@@ -54,6 +54,9 @@ class CameraView:
     path: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     t: float = 0.0
     e_norm: float = 0.0
+    # vision: the centroid the controller used (pixels), and whether the robot was lost
+    detected_px: tuple[float, float] | None = None
+    lost: bool = False
 
 
 def _px(cam: CameraConfig, m: np.ndarray) -> np.ndarray:
@@ -164,8 +167,32 @@ def render_camera_view(cam: CameraConfig, view: CameraView,
     if view.ghost is not None:
         _draw_robot(img, cam, view.ghost, radius, ghost=True)
     _draw_robot(img, cam, view.robot, radius, ghost=False)
+    _draw_vision(img, cam, view)
     _draw_hud(img, view.t, view.e_norm)
     return img
+
+
+DETECTED = (0, 230, 255)
+LOST = (255, 70, 70)
+
+
+def _draw_vision(img: np.ndarray, cam: CameraConfig, view: CameraView) -> None:
+    """What vision saw: a cross at the measured centroid, the error to the truth, or LOST."""
+    if view.lost:
+        cv2.rectangle(img, (cam.width // 2 - 150, cam.height - 44),
+                      (cam.width // 2 + 150, cam.height - 12), (40, 10, 10), -1)
+        cv2.putText(img, "ROBOT OUT OF VIEW", (cam.width // 2 - 128, cam.height - 20), _FONT,
+                    0.8, LOST, 2, cv2.LINE_AA)
+        return
+    if view.detected_px is None or not all(math.isfinite(v) for v in view.detected_px):
+        return
+    col, row = view.detected_px
+    c = (int(round(col)), int(round(row)))
+    cv2.drawMarker(img, c, DETECTED, cv2.MARKER_CROSS, 26, 2, cv2.LINE_AA)
+    tc, tr = image_to_pixel(cam, view.robot[0], view.robot[1])
+    err = math.hypot(col - float(tc), row - float(tr))
+    cv2.putText(img, f"vision {err:.2f} px", (c[0] + 14, c[1] + 24), _FONT, 0.45, DETECTED,
+                1, cv2.LINE_AA)
 
 
 # -- the frame the camera records (what vision measures): floor, grid and the robot only --
