@@ -13,6 +13,7 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,6 +22,7 @@ import cv2
 import numpy as np
 import viser
 
+from app import guard
 from app import scene as sc
 from app.gui import CONTROL_RATES, SPEEDS, GuiHandles, build_gui, rate_label, theta0_for_slider
 from app.sim_thread import COL, SimThread, world_distance
@@ -54,11 +56,12 @@ class Stats:
     images: int = 0
     frustum_images: int = 0
     plots: int = 0
-    render_ms: list[float] = field(default_factory=list)
+    # bounded: a lesson-long run must not grow memory (issue 7)
+    render_ms: deque[float] = field(default_factory=lambda: deque(maxlen=2000))
 
     def summary(self, sim_time: float, speed: float) -> dict[str, float]:
         wall = time.perf_counter() - self.started
-        ms = np.array(self.render_ms[-2000:] or [math.nan])
+        ms = np.array(self.render_ms or [math.nan])
         return {"wall_s": wall, "scene_fps": self.scene_frames / wall,
                 "images_per_s": self.images / wall,
                 "frustum_images_per_s": self.frustum_images / wall,
@@ -112,6 +115,7 @@ class Demo:
         self._message, self._message_until = "", 0.0
         self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
         self.gui: GuiHandles = build_gui(self.server, cfg, preset)
+        guard.install(self.server, self.say)  # refuse hostile values before viser applies them
         self.scene = sc.build_static(self.server)
         # close enough that the robots are recognisable, high enough to see the camera
         self.server.initial_camera.position = (1.9, -2.7, 2.1)
@@ -146,7 +150,7 @@ class Demo:
         for attr, section, key, to_cfg, _ in PARAMS:
             handle = getattr(g, attr)
             handle.on_update(functools.partial(self._on_param, attr, section, key, to_cfg))
-        g.preset.on_update(lambda _e: self._on_preset())
+        g.preset.on_update(self._on_preset)
         g.play.on_click(lambda _e: self._on_button("play"))
         g.pause.on_click(lambda _e: self._on_button("pause"))
         g.step.on_click(lambda _e: self._on_button("step"))
@@ -163,9 +167,10 @@ class Demo:
                 new = self.cfg.replace(**{section: {key: to_cfg(handle.value)}})
             except (ConfigError, KeyError, TypeError, ValueError) as exc:
                 self.say(f"rejected: {exc}")
-                self._sync_handles(only=attr)  # back to the value in force
+                self._show_in_force(_event, only=attr)  # back to the value in force
                 return
             self.cfg = new
+            self._show_in_force(_event, only=attr)  # e.g. rounded: show what is in force
             if attr in RESTARTS:
                 self.sim.restart(new)
                 self.say(f"{attr} changed: restarted from t = 0")
@@ -173,7 +178,7 @@ class Demo:
                 self.sim.submit_config(new)
 
     @_guarded
-    def _on_preset(self) -> None:
+    def _on_preset(self, event=None) -> None:
         with self._lock:
             if self._syncing:
                 return
@@ -184,7 +189,7 @@ class Demo:
                 self.say(f"rejected: {exc}")
                 return
             self.sim.restart(self.cfg)
-            self._sync_handles()
+            self._show_in_force(event)
             self.say(f"preset {name}: restarted from t = 0")
 
     @_guarded
@@ -200,6 +205,27 @@ class Demo:
                 self.sim.restart(self.cfg)
             elif what == "speed":
                 self.sim.set_speed(SPEEDS[self.gui.speed.value])
+
+    def _show_in_force(self, event, only: str | None = None) -> None:
+        """_sync_handles, run on viser's event loop for a browser's change (issue 7).
+
+        viser applies browsers' values on its event loop, and our callbacks run later in
+        its thread pool; writing the controls from the pool could interleave with a second
+        browser's change and leave the browsers showing a value that is not in force.
+        On the loop, every write is ordered with viser's, and the value shown is read
+        from self.cfg when the write runs, so the last write is always the value in force.
+        """
+        if event is None or event.client is None:  # from Python: synchronous, as before
+            self._sync_handles(only)
+            return
+
+        def on_loop() -> None:
+            try:
+                with self._lock:
+                    self._sync_handles(only)
+            except Exception:  # noqa: BLE001 - never raise into viser's event loop
+                log.exception("showing the values in force failed")
+        self.server._websock_server._background_event_loop.call_soon_threadsafe(on_loop)
 
     def _sync_handles(self, only: str | None = None) -> None:
         """Show the config in force in the controls without treating it as user input."""

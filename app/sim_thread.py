@@ -8,6 +8,7 @@ from two threads. Readers get immutable snapshots and copies of the history ring
 
 from __future__ import annotations
 
+import logging
 import math
 import queue
 import threading
@@ -19,6 +20,8 @@ import numpy as np
 from visservo.config import Config
 from visservo.loop import COLUMNS
 from visservo.simulate import Stepper
+
+log = logging.getLogger("visservo.app")
 
 COL = {name: i for i, name in enumerate(COLUMNS)}
 TICK_S = 1 / 120  # wall time between advances: finer than the 30 Hz publisher
@@ -60,7 +63,7 @@ class Snapshot:
     t: float
     row: np.ndarray
     playing: bool
-    status: str  # "ok", or "diverged" (then the run is paused)
+    status: str  # "ok", "diverged" or "error" (then the run is paused)
     message: str
     cfg: Config
     run_id: int  # changes on every restart, so views can drop stale trails
@@ -128,14 +131,18 @@ class SimThread(threading.Thread):
     def run(self) -> None:
         last = time.perf_counter()
         while not self._stop_event.is_set():
-            self._apply_commands()
-            now = time.perf_counter()
-            wall_dt, last = min(now - last, MAX_WALL_STEP_S), now
-            if self.playing:
-                self._target += wall_dt * self.speed
-                before = self._stepper.t
-                self._advance_to(self._target)
-                self.sim_time_played += self._stepper.t - before
+            try:
+                self._apply_commands()
+                now = time.perf_counter()
+                wall_dt, last = min(now - last, MAX_WALL_STEP_S), now
+                if self.playing:
+                    self._target += wall_dt * self.speed
+                    before = self._stepper.t
+                    self._advance_to(self._target)
+                    self.sim_time_played += self._stepper.t - before
+            except Exception as exc:  # noqa: BLE001 - the thread must not die silently
+                log.exception("simulation step failed")
+                self._failed(exc)
             self._stop_event.wait(TICK_S)
 
     def _apply_commands(self) -> None:
@@ -180,6 +187,9 @@ class SimThread(threading.Thread):
         if target - st.t < 0.5 * st.dt * max(1, st.hold_steps):
             return  # less than what advance() would round up to one period
         rows, status = st.advance(target - st.t)
+        finite = np.isfinite(rows).all(axis=1)
+        if not finite.all():  # keep non-finite rows out of the history, scene and plots
+            rows, status = rows[:int(np.argmin(finite))], "diverged"
         if len(rows) > 1:
             with self._lock:
                 self._history.extend(rows[1:])  # rows[0] repeats the previous last row
@@ -194,6 +204,17 @@ class SimThread(threading.Thread):
         self._message = (f"the simulation diverged at t = {self._stepper.t:.3f} s (the state "
                          f"became non-finite or too large); paused - change a value and "
                          f"press reset")
+
+    def _failed(self, exc: Exception) -> None:
+        """An unexpected exception in the loop: pause and say so; reset recovers."""
+        self.playing = False
+        self._status = "error"
+        self._message = (f"internal error in the simulation ({type(exc).__name__}: "
+                         f"{str(exc)[:200]}); paused - press reset")
+        try:
+            self._publish()
+        except Exception:  # noqa: BLE001 - e.g. no Stepper yet: keep the old snapshot
+            log.exception("could not publish the failure")
 
     def _publish(self) -> None:
         self._seq += 1

@@ -91,3 +91,14 @@ def test_vision_overlay_shows_the_detection_and_the_lost_state(cam):
     lost = render_camera_view(cam, _view(cam, 0.0, 0.0, lost=True))
     band = (slice(cam.height - 44, cam.height - 12), slice(cam.width // 2 - 150, cam.width // 2 + 150))
     assert np.mean(np.abs(lost[band].astype(int) - plain[band].astype(int))) > 10
+
+
+def test_a_very_high_camera_draws_a_coarse_grid():
+    from visservo.render import MAX_GRID_LINES, floor_frame, grid_step
+
+    assert grid_step(3.0) == 0.5 and grid_step(300.0) >= 5.0
+    far = config.load("figure8").camera.__class__(d=1e-6)  # a camera 1000 km up
+    fp = camera.floor_footprint(far)
+    span = float(np.max(fp.max(axis=0) - fp.min(axis=0)))
+    assert span / grid_step(span) <= MAX_GRID_LINES
+    assert floor_frame(far).shape == (480, 640, 3)

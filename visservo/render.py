@@ -70,13 +70,27 @@ def _pt(cam: CameraConfig, m1: float, m2: float) -> tuple[int, int]:
     return int(round(float(col))), int(round(float(row)))
 
 
+MAX_GRID_LINES = 60
+
+
+def grid_step(span_m: float) -> float:
+    """0.5 m, or a coarser 1-2-5 step so that a very high camera draws at most ~60 lines."""
+    step = GRID_STEP_M
+    for k in range(40):
+        if span_m / step <= MAX_GRID_LINES:
+            break
+        step = GRID_STEP_M * (2, 5, 10)[k % 3] * 10 ** (k // 3)
+    return step
+
+
 def _draw_grid(img: np.ndarray, cam: CameraConfig) -> None:
     """World lines every 0.5 m over the floor footprint, through eq. (1)."""
     fp = floor_footprint(cam)
     lo, hi = fp.min(axis=0), fp.max(axis=0)
+    step = grid_step(float(np.max(hi - lo)))
     for axis in (0, 1):
-        start = math.floor(lo[axis] / GRID_STEP_M) * GRID_STEP_M
-        for g in np.arange(start, hi[axis] + GRID_STEP_M, GRID_STEP_M):
+        start = math.floor(lo[axis] / step) * step
+        for g in np.arange(start, hi[axis] + step, step):
             ends = np.array([[g, lo[1 - axis]], [g, hi[1 - axis]]])
             if axis == 1:
                 ends = ends[:, ::-1]
