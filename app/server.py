@@ -7,7 +7,6 @@ import signal
 import sys
 import threading
 import time
-import warnings
 
 from app.demo import Demo
 from visservo import config
@@ -39,8 +38,6 @@ def format_stats(s: dict[str, float]) -> str:
 
 def serve_main(args: argparse.Namespace) -> int:
     """Run the app until a signal (or --duration with --headless); returns an exit code."""
-    # the core's numba laws are first-class functions; the warning means nothing to a user
-    warnings.filterwarnings("ignore", message="First-class function type")
     duration = _duration(args.duration) if args.headless else None
     if args.duration is not None and not args.headless:
         raise ConfigError("--duration only applies with --headless")

@@ -37,7 +37,7 @@ def scipy_run(cfg: config.Config, duration: float, method: str, rtol: float, cap
     st = simulate.Stepper(cfg)
     c = cfg
     obs, truth, dy = np.zeros(14), np.zeros(10), np.zeros(9)
-    args = (st.controller.law, st.controller.params, c.controller.v_max, c.controller.omega_max,
+    args = (st._law_kind, st.controller.params, c.controller.v_max, c.controller.omega_max,
             st._cam, c.camera.theta0, c.camera.d, st.reference.kind, st._ref, c.reference.rate,
             obs, truth)
     mode = simulate.MODES[c.sim.mode]

@@ -263,3 +263,21 @@ def adaptive_law(obs: np.ndarray, z0: float, z1: float, prm: np.ndarray):
     nu = prm[ADA_K1] * e1 + z0 * rho
     omega = obs[OBS_WD] - prm[ADA_K2] * (e3 + e1 * obs[OBS_XD2] - e2 * obs[OBS_XD1])
     return nu, omega, prm[ADA_GAMMA] * e1 * rho, 0.0
+
+
+# The compiled loop calls the built-in laws through one integer-dispatched kernel: a law
+# passed as a first-class function would break numba's on-disk cache (its index cannot
+# be saved again once it holds overloads for several laws).
+LAW_PAPER, LAW_KANAYAMA, LAW_ADAPTIVE = 0, 1, 2
+
+
+@njit(cache=True, inline="always")
+def builtin_law(kind: int, obs: np.ndarray, z0: float, z1: float, prm: np.ndarray):
+    if kind == LAW_KANAYAMA:
+        return kanayama_law(obs, z0, z1, prm)
+    if kind == LAW_ADAPTIVE:
+        return adaptive_law(obs, z0, z1, prm)
+    return paper_law(obs, z0, z1, prm)
+
+
+LAW_CODES = {paper_law: LAW_PAPER, kanayama_law: LAW_KANAYAMA, adaptive_law: LAW_ADAPTIVE}

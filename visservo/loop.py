@@ -1,17 +1,16 @@
 """The fixed-step RK4 loop shared by both simulation modes (numba-compiled).
 
-One source, two uses: ``run_loop`` compiled for numba control laws (the fast path), and
-``run_loop.py_func`` for control laws written in plain Python. A control law is any
-function ``law(obs, z0, z1, params) -> (nu, omega, z0', z1')``.
+One source, two uses: ``run_loop`` compiled for the built-in control laws (named by an
+integer, ``kernels.LAW_CODES``), and the same source run as plain Python, with
+``builtin_law`` replaced, for any control law ``law(obs, z0, z1, params) -> (nu, omega,
+z0', z1')`` (see ``simulate.python_loop``).
 """
 
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
-from numba.core.errors import NumbaExperimentalFeatureWarning
 
 from visservo.kernels import (
     CAM_A1,
@@ -40,6 +39,7 @@ from visservo.kernels import (
     Y_S,
     Y_Z0,
     Y_Z1,
+    builtin_law,
     chained,
     depth_factor,
     error_rhs,
@@ -49,9 +49,6 @@ from visservo.kernels import (
     unchained,
     world_to_image,
 )
-
-# Passing the law as a first-class function is what lets one loop serve every controller.
-warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning)
 
 # Columns of the recorded array, in order.
 COLUMNS = (
@@ -133,14 +130,14 @@ def clamp(u, u_max):
 
 
 @jit_inline
-def command(law, lprm, y, obs, v_max, w_max):
+def command(law_kind, lprm, y, obs, v_max, w_max):
     """The law's output at the observation in obs, with the actuator limits."""
-    nu, om, dz0, dz1 = law(obs, y[Y_Z0], y[Y_Z1], lprm)
+    nu, om, dz0, dz1 = builtin_law(law_kind, obs, y[Y_Z0], y[Y_Z1], lprm)
     return clamp(nu, v_max), clamp(om, w_max), dz0, dz1
 
 
 @jit_inline
-def rhs(mode, t, y, held, v_h, w_h, law, lprm, v_max, w_max, cam, theta0_known, d,
+def rhs(mode, t, y, held, v_h, w_h, law_kind, lprm, v_max, w_max, cam, theta0_known, d,
         ref_kind, ref, rate, obs, truth, dy):
     """dy = f(t, y): the closed loop, with the command held (sample-and-hold) or live."""
     if held:
@@ -149,7 +146,7 @@ def rhs(mode, t, y, held, v_h, w_h, law, lprm, v_max, w_max, cam, theta0_known, 
             observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth)
     else:
         observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth)
-        nu, om, dz0, dz1 = command(law, lprm, y, obs, v_max, w_max)
+        nu, om, dz0, dz1 = command(law_kind, lprm, y, obs, v_max, w_max)
     if mode == MODE_PHYSICAL:
         # unicycle (4)
         dy[0] = nu * math.cos(y[2])
@@ -190,7 +187,7 @@ def finite_and_bounded(y):
 
 
 @jit
-def run_loop(mode, y, t0, dt, n_steps, hold_steps, rec_every, law, lprm, v_max, w_max,
+def run_loop(mode, y, t0, dt, n_steps, hold_steps, rec_every, law_kind, lprm, v_max, w_max,
              cam, theta0_known, d, ref_kind, ref, rate, meas, out):
     """Advance y (in place) by n_steps RK4 steps of dt; record every rec_every steps.
 
@@ -218,16 +215,16 @@ def run_loop(mode, y, t0, dt, n_steps, hold_steps, rec_every, law, lprm, v_max, 
                 v_h, w_h, dz0, dz1 = meas[4], meas[5], 0.0, 0.0
             elif meas[0] == MEAS_MEASURED:
                 use_measurement(meas, theta0_known, obs)
-                v_h, w_h, dz0, dz1 = command(law, lprm, y, obs, v_max, w_max)
+                v_h, w_h, dz0, dz1 = command(law_kind, lprm, y, obs, v_max, w_max)
                 if rec:  # the record shows the truth
                     observe(mode, y, cam, theta0_known, ref_kind, ref, rate, t, obs, truth)
             else:
-                v_h, w_h, dz0, dz1 = command(law, lprm, y, obs, v_max, w_max)
+                v_h, w_h, dz0, dz1 = command(law_kind, lprm, y, obs, v_max, w_max)
         if rec:
             if held:
                 nu, om = v_h, w_h
             else:
-                nu, om, _, _ = command(law, lprm, y, obs, v_max, w_max)
+                nu, om, _, _ = command(law_kind, lprm, y, obs, v_max, w_max)
             record(out[n_rows], t, y, nu, om, obs, truth)
             n_rows += 1
         if sample:
@@ -243,7 +240,7 @@ def run_loop(mode, y, t0, dt, n_steps, hold_steps, rec_every, law, lprm, v_max, 
             a = 0.0 if stage == 0 else (0.5 if stage < 3 else 1.0)
             for j in range(N_Y):
                 tmp[j] = y[j] + a * dt * ks[stage - 1, j] if stage else y[j]
-            rhs(mode, t + a * dt, tmp, held, v_h, w_h, law, lprm, v_max, w_max, cam,
+            rhs(mode, t + a * dt, tmp, held, v_h, w_h, law_kind, lprm, v_max, w_max, cam,
                 theta0_known, d, ref_kind, ref, rate, obs, truth, ks[stage])
         for j in range(N_Y):
             y[j] += dt / 6.0 * (ks[0, j] + 2.0 * ks[1, j] + 2.0 * ks[2, j] + ks[3, j])

@@ -26,16 +26,14 @@ MODES = {"error": K.MODE_ERROR, "physical": K.MODE_PHYSICAL}
 WORLD_COLUMNS = ("X", "Y", "theta", "Xd", "Yd", "thetad")
 
 
-def _python_loop():
-    """run_loop and the helpers that call the law, as plain Python functions."""
+def python_loop(law):
+    """run_loop and the helpers that call the law, as plain Python functions calling law."""
     g = dict(vars(loop))
+    g["builtin_law"] = lambda _kind, obs, z0, z1, prm: law(obs, z0, z1, prm)
     for name in ("command", "rhs", "run_loop"):
         fn = getattr(loop, name).py_func
         g[name] = types.FunctionType(fn.__code__, g, name)
     return g["run_loop"]
-
-
-_PY_RUN_LOOP = _python_loop()
 
 
 def timing(cfg: Config) -> tuple[float, int]:
@@ -153,7 +151,11 @@ class Stepper:
         self.theta0_known = cfg.camera.theta0 + cfg.controller.theta0_hat_error
         self._ref = self.reference.array
         law = self.controller.law
-        self._run = loop.run_loop if isinstance(law, CPUDispatcher) else _PY_RUN_LOOP
+        self._law_kind = K.LAW_CODES.get(law, -1) if isinstance(law, CPUDispatcher) else -1
+        if self._law_kind >= 0:
+            self._run = loop.run_loop
+        elif getattr(self, "_py_law", None) is not law:
+            self._py_law, self._run = law, python_loop(law)
         if cfg.vision.measurement != "vision":
             self.sensor = None
         elif self.sensor is None:
@@ -183,7 +185,7 @@ class Stepper:
         c = self.cfg
         n_rows, done, status = self._run(
             MODES[c.sim.mode], self.y, self.t, self.dt, n, self.hold_steps, self.rec_every,
-            self.controller.law, self.controller.params, c.controller.v_max,
+            self._law_kind, self.controller.params, c.controller.v_max,
             c.controller.omega_max, self._cam, self.theta0_known, c.camera.d,
             self.reference.kind, self._ref, c.reference.rate, meas, out)
         self.t += done * self.dt
