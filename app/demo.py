@@ -9,6 +9,7 @@ well under 0.5 MB/s. Every browser sees the same run because GUI handles are glo
 from __future__ import annotations
 
 import functools
+import io
 import logging
 import math
 import threading
@@ -30,8 +31,10 @@ from visservo import config
 from visservo.camera import world_to_image
 from visservo.config import Config, ConfigError
 from visservo.controllers import lyapunov
+from visservo.loop import COLUMNS
 from visservo.references import lap_time, path_points, reference_from_config
 from visservo.render import CameraView, background, render_camera_view
+from visservo.vision import stability_bound_eps
 
 log = logging.getLogger("visservo.app")
 
@@ -84,6 +87,18 @@ PARAMS: tuple[tuple[str, str, str, Callable[[Any], Any], Callable[[Config], Any]
     ("control_rate", "sim", "control_rate", lambda v: CONTROL_RATES[v],
      lambda c: rate_label(c.sim.control_rate)),
     ("p0", "controller", "p0", float, lambda c: c.controller.p0),
+    ("measurement", "vision", "measurement", str, lambda c: c.vision.measurement),
+    ("latency", "vision", "latency_frames", int, lambda c: min(c.vision.latency_frames, 5)),
+    ("pixel_noise", "vision", "pixel_noise", float, lambda c: min(c.vision.pixel_noise, 5.0)),
+    ("quantize", "vision", "quantize", bool, lambda c: c.vision.quantize),
+    ("theta_noise", "vision", "theta_noise", float, lambda c: min(c.vision.theta_noise, 0.1)),
+    ("theta0_error", "controller", "theta0_hat_error", float,
+     lambda c: max(-0.5, min(0.5, c.controller.theta0_hat_error))),
+    ("alpha_ratio", "camera", "alpha_ratio", float,
+     lambda c: max(0.5, min(1.5, c.camera.alpha_ratio))),
+    ("d_amplitude", "camera", "d_amplitude", float, lambda c: min(c.camera.d_amplitude, 0.5)),
+    ("d_period", "camera", "d_period", float, lambda c: max(2.0, min(30.0, c.camera.d_period))),
+    ("on_origin", "reference", "on_image_origin", bool, lambda c: c.reference.on_image_origin),
 )
 RESTARTS = {"p0"}
 
@@ -156,6 +171,36 @@ class Demo:
         g.step.on_click(lambda _e: self._on_button("step"))
         g.reset.on_click(lambda _e: self._on_button("reset"))
         g.speed.on_update(lambda _e: self._on_button("speed"))
+        g.download_csv.on_click(self._download_csv)
+        g.download_toml.on_click(self._download_toml)
+        g.download_png.on_click(self._download_png)
+
+    # -- exports: sent to the browser that asked; no path from a browser is ever used ----
+    @_guarded
+    def _download_csv(self, event) -> None:
+        hist = self.sim.history()
+        buf = io.StringIO()
+        np.savetxt(buf, hist, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.9g")
+        self._send(event, "visservo_run.csv", buf.getvalue().encode())
+
+    @_guarded
+    def _download_toml(self, event) -> None:
+        self._send(event, "visservo_settings.toml", config.to_toml(self.cfg).encode())
+
+    @_guarded
+    def _download_png(self, event) -> None:
+        img = self._drawn.get("last_image")
+        if img is None:
+            self.say("no camera image yet")
+            return
+        ok, png = cv2.imencode(".png", img[:, :, ::-1])
+        self._send(event, "visservo_camera.png", png.tobytes())
+
+    def _send(self, event, name: str, content: bytes) -> None:
+        if event is None or event.client is None:
+            return  # set from Python: there is no browser to send it to
+        event.client.send_file_download(name, content)
+        self.say(f"sent {name} ({len(content) / 1024:.0f} KB) to your browser")
 
     @_guarded
     def _on_param(self, attr: str, section: str, key: str, to_cfg: Callable, _event) -> None:
@@ -310,7 +355,8 @@ class Demo:
             robot=(row[COL["m1"]], row[COL["m2"]], row[COL["x3"]]),
             ghost=(row[COL["md1"]], row[COL["md2"]], row[COL["xd3"]]),
             robot_trail=tr[:, [COL["m1"], COL["m2"]]], ghost_trail=tr[:, [COL["md1"], COL["md2"]]],
-            path=self._drawn["path_m"], t=snap.t, e_norm=_e_norm(row))
+            path=self._drawn["path_m"], t=snap.t, e_norm=_e_norm(row),
+            detected_px=snap.seen_px, lost=snap.lost)
         t0 = time.perf_counter()
         img = render_camera_view(cam, view, background(cam, view.path))
         self.stats.render_ms.append(1e3 * (time.perf_counter() - t0))
@@ -348,6 +394,7 @@ class Demo:
             f"**t** = {snap.t:.2f} s &nbsp; **|e|** = {_e_norm(row):.3g} &nbsp; "
             f"**V** = {_lyap(row):.3g} &nbsp; **distance** = {100 * world_distance(row):.2f} cm")
         self._update_status()
+        self.gui.eps_bound.content = eps_bound_text(snap.cfg)
 
     def _update_status(self) -> None:
         snap = self.sim.snapshot
@@ -355,6 +402,8 @@ class Demo:
             text = f"**paused:** {snap.message}"
         else:
             text = "**running**" if snap.playing else "**paused**"
+        if snap.lost:
+            text += " — **robot out of view**: it holds its last command, then stops until seen"
         if self._message and time.perf_counter() < self._message_until:
             text += f"  \n{self._message}"
         self.gui.status.content = text
@@ -374,6 +423,17 @@ class Demo:
         self.gui.plot_u.data = (col["t"], col["v"], col["omega"])
         self.gui.plot_V.data = (col["t"], V)
         self.stats.plots += 1
+
+
+def eps_bound_text(cfg: Config) -> str:
+    """The sat stability bound of model.md §4 for the current settings, as a sentence."""
+    c = cfg.controller
+    if cfg.sim.control_rate <= 0 or c.switch != "sat":
+        return "With sat and a camera rate, ε must exceed a bound: choose both to see it."
+    bound = stability_bound_eps(cfg.camera.d, c.Vd, c.k1, 1.0 / cfg.sim.control_rate)
+    verdict = "above: stable" if c.eps > bound else "**below: the sampled loop chatters**"
+    return (f"sat at {cfg.sim.control_rate:g} Hz is stable only for ε > d·Vd·T/(2 − d·k1·T) "
+            f"= {bound:.2g} (true d, which the law is not told); ε = {c.eps:g} is {verdict}.")
 
 
 def _e_norm(row: np.ndarray) -> float:

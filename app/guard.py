@@ -40,6 +40,10 @@ def check(handle: Any, value: Any) -> tuple[bool, Any, str]:
         return True, True, ""
     current = impl.value
     label = getattr(handle, "label", "?")
+    if isinstance(current, bool):  # a checkbox
+        if isinstance(value, bool):
+            return True, value, ""
+        return False, None, f"{label} = {value!r:.40}: must be true or false"
     if isinstance(current, str):
         options = tuple(getattr(handle, "options", ()) or ())
         if isinstance(value, str) and value in options:

@@ -45,6 +45,30 @@ class GuiHandles:
     plot_e: viser.GuiUplotHandle
     plot_u: viser.GuiUplotHandle
     plot_V: viser.GuiUplotHandle
+    # vision in the loop
+    measurement: viser.GuiDropdownHandle
+    latency: viser.GuiSliderHandle
+    pixel_noise: viser.GuiSliderHandle
+    quantize: viser.GuiCheckboxHandle
+    theta_noise: viser.GuiSliderHandle
+    eps_bound: viser.GuiMarkdownHandle
+    # breaking the assumptions
+    theta0_error: viser.GuiSliderHandle
+    alpha_ratio: viser.GuiSliderHandle
+    d_amplitude: viser.GuiSliderHandle
+    d_period: viser.GuiSliderHandle
+    on_origin: viser.GuiCheckboxHandle
+    # exports (browser downloads; nothing is written on the server)
+    download_csv: viser.GuiButtonHandle
+    download_toml: viser.GuiButtonHandle
+    download_png: viser.GuiButtonHandle
+
+
+ASSUMPTIONS_NOTE = (
+    "The paper assumes θ0 **known**, α1 = α2 = d **constant**, |νd| ≤ Vd (Assumption 1) "
+    "and ẋd1 not tending to 0 (Assumption 2: the path must not be a circle around the "
+    "floor point seen at the image origin). Each control below breaks one of them; "
+    "Vd and the reference speed above break Assumption 1.")
 
 
 def rate_label(rate: float) -> str:
@@ -105,6 +129,37 @@ def build_gui(server: viser.ViserServer, cfg: Config, preset: str) -> GuiHandles
     with gui.add_folder("reference"):
         rate = gui.add_slider("reference speed", 0.25, 4.0, 0.05, _clip(r.rate, 0.25, 4.0),
                               hint="time scale of the reference: ×2 runs it twice as fast")
+    v = cfg.vision
+    with gui.add_folder("vision in the loop", expand_by_default=False):
+        measurement = gui.add_dropdown(
+            "measurement", ("truth", "vision"), initial_value=v.measurement,
+            hint="vision: the robot is found in the camera frame (needs a control rate: "
+                 "the frame rate)")
+        latency = gui.add_slider("latency (frames)", 0, 5, 1, min(v.latency_frames, 5))
+        pixel_noise = gui.add_slider("pixel noise σ (px)", 0.0, 5.0, 0.1,
+                                     _clip(v.pixel_noise, 0.0, 5.0))
+        quantize = gui.add_checkbox("whole pixels", v.quantize)
+        theta_noise = gui.add_slider("θ sensor noise σ (rad)", 0.0, 0.1, 0.005,
+                                     _clip(v.theta_noise, 0.0, 0.1))
+        eps_bound = gui.add_markdown("")
+    with gui.add_folder("break the assumptions", expand_by_default=False):
+        gui.add_markdown(ASSUMPTIONS_NOTE)
+        theta0_error = gui.add_slider("θ0 error δ (rad)", -0.5, 0.5, 0.01,
+                                      _clip(k.theta0_hat_error, -0.5, 0.5),
+                                      hint="the transform uses θ0 + δ")
+        alpha_ratio = gui.add_slider("α2/α1", 0.5, 1.5, 0.01, _clip(c.alpha_ratio, 0.5, 1.5))
+        d_amplitude = gui.add_slider("d(t) amplitude", 0.0, 0.5, 0.01,
+                                     _clip(c.d_amplitude, 0.0, 0.5),
+                                     hint="the camera moves up and down: d(1 + a sin 2πt/T)")
+        d_period = gui.add_slider("d(t) period (s)", 2.0, 30.0, 0.5,
+                                  _clip(c.d_period, 2.0, 30.0))
+        on_origin = gui.add_checkbox("path on the image origin", r.on_image_origin,
+                                     hint="centre the path on the floor point seen at O1")
+    with gui.add_folder("export", expand_by_default=False):
+        download_csv = gui.add_button("download run (CSV)", hint="the last 60 s, every column")
+        download_toml = gui.add_button("download settings (TOML)",
+                                       hint="visservo run --config takes it back")
+        download_png = gui.add_button("download camera image (PNG)")
     with gui.add_folder("plots (last 60 s)"):
         plot_e = _plot(gui, "e1, e2, e3, p", ("e1", "e2", "e3", "p"),
                        ("#e8590c", "#1c7ed6", "#2f9e44", "#9c36b5"))
@@ -112,7 +167,9 @@ def build_gui(server: viser.ViserServer, cfg: Config, preset: str) -> GuiHandles
         plot_V = _plot(gui, "V (log scale)", ("V",), ("#c92a2a",), log=True)
     return GuiHandles(preset_h, play, pause, step, reset, speed, status, readout, d, theta0,
                       k1, k2, Vd, p0, rate, switch, eps, control_rate, image, plot_e, plot_u,
-                      plot_V)
+                      plot_V, measurement, latency, pixel_noise, quantize, theta_noise,
+                      eps_bound, theta0_error, alpha_ratio, d_amplitude, d_period, on_origin,
+                      download_csv, download_toml, download_png)
 
 
 def theta0_for_slider(theta0: float) -> float:

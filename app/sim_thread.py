@@ -67,6 +67,8 @@ class Snapshot:
     message: str
     cfg: Config
     run_id: int  # changes on every restart, so views can drop stale trails
+    seen_px: tuple[float, float] | None = None  # vision: the centroid the law last used
+    lost: bool = False  # vision: the robot is out of view
 
 
 class SimThread(threading.Thread):
@@ -218,9 +220,13 @@ class SimThread(threading.Thread):
 
     def _publish(self) -> None:
         self._seq += 1
+        seen, lost = None, False
+        sensor = self._stepper.sensor
+        if sensor is not None and sensor.log.t:
+            seen, lost = sensor.log.seen_px[-1], sensor.lost
         self._snapshot = Snapshot(self._seq, self._stepper.t, self._last_row, self.playing,
                                   self._status, self._message, self._stepper.cfg,
-                                  self._run_id)
+                                  self._run_id, seen, lost)
 
 
 def world_distance(row: np.ndarray) -> float:

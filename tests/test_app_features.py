@@ -1,0 +1,106 @@
+"""The app's vision, assumption and export controls, driven from Python as viser would."""
+
+from __future__ import annotations
+
+import contextlib
+from types import SimpleNamespace
+
+import pytest
+from app_helpers import free_port, running_demo, wait_for
+
+from visservo import config
+
+
+@pytest.fixture
+def demo():
+    with running_demo() as d:
+        yield d
+
+
+def test_vision_needs_a_frame_rate_then_runs_and_shows_what_it_saw(demo):
+    g = demo.gui
+    g.control_rate.value = "continuous"
+    assert wait_for(lambda: demo.sim.config.sim.control_rate == 0.0, timeout=3)
+    g.measurement.value = "vision"
+    assert "vision.measurement" in demo.message and g.measurement.value == "truth"
+    g.control_rate.value = "30 Hz"
+    g.measurement.value = "vision"
+    assert wait_for(lambda: demo.sim.config.vision.measurement == "vision", timeout=3)
+    assert wait_for(lambda: demo.sim.snapshot.seen_px is not None, timeout=5)
+    g.pixel_noise.value = 1.5
+    g.quantize.value = True
+    assert wait_for(lambda: demo.sim.config.vision.pixel_noise == 1.5
+                    and demo.sim.config.vision.quantize, timeout=3)
+    assert wait_for(lambda: "ε > d·Vd·T" in g.eps_bound.content, timeout=3)
+
+
+@contextlib.contextmanager
+def _demo_with(cfg):
+    from app.demo import Demo
+
+    d = Demo(cfg, port=free_port())
+    d.start()
+    try:
+        yield d
+    finally:
+        d.stop()
+
+
+def test_robot_out_of_view_is_said_in_the_gui():
+    cfg = config.load("figure8", overrides=["vision.measurement=vision",
+                                            "sim.control_rate=30", "robot.x=2.0",
+                                            "robot.y=1.5"])
+    with _demo_with(cfg) as d:
+        assert wait_for(lambda: d.sim.snapshot.lost, timeout=5)
+        assert wait_for(lambda: "robot out of view" in d.gui.status.content, timeout=3)
+        d.gui.d.value = 0.2  # raise the camera: the robot comes into view
+        assert wait_for(lambda: not d.sim.snapshot.lost, timeout=5)
+
+
+def test_assumption_controls_reach_the_simulation(demo):
+    g = demo.gui
+    g.theta0_error.value = -0.2
+    g.alpha_ratio.value = 1.2
+    g.d_amplitude.value = 0.3
+    g.on_origin.value = True
+    assert wait_for(lambda: (demo.sim.config.controller.theta0_hat_error == -0.2
+                             and demo.sim.config.camera.alpha_ratio == 1.2
+                             and demo.sim.config.camera.d_amplitude == 0.3
+                             and demo.sim.config.reference.on_image_origin), timeout=3)
+    from app.gui import ASSUMPTIONS_NOTE
+
+    assert "Assumption 2" in ASSUMPTIONS_NOTE and "θ0 **known**" in ASSUMPTIONS_NOTE
+
+
+class _Client:
+    def __init__(self):
+        self.files = {}
+
+    def send_file_download(self, name, content, **_):
+        self.files[name] = content
+
+
+def test_exports_download_to_the_browser_and_the_settings_round_trip(demo, tmp_path):
+    client = _Client()
+    event = SimpleNamespace(client=client)
+    demo.gui.k1.value = 4.2
+    assert wait_for(lambda: demo.cfg.controller.k1 == 4.2, timeout=3)
+    demo._download_toml(event)
+    path = tmp_path / "s.toml"
+    path.write_bytes(client.files["visservo_settings.toml"])
+    assert config.load(config_file=path) == demo.cfg
+    assert wait_for(lambda: demo._drawn.get("last_image") is not None, timeout=5)
+    demo._download_png(event)
+    assert client.files["visservo_camera.png"][:8] == b"\x89PNG\r\n\x1a\n"
+    assert wait_for(lambda: len(demo.sim.history()) > 10, timeout=10)
+    demo._download_csv(event)
+    lines = client.files["visservo_run.csv"].decode().splitlines()
+    assert lines[0].startswith("t,X,Y,theta") and len(lines) > 10
+
+
+def test_guard_takes_booleans_for_checkboxes_only(demo):
+    from app.guard import check
+
+    assert check(demo.gui.quantize, True) == (True, True, "")
+    ok, _, reason = check(demo.gui.quantize, "yes")
+    assert not ok and "true or false" in reason
