@@ -418,7 +418,7 @@ class Demo:
             return
         col = {n: h[:, COL[n]].astype(np.float32) for n in ("t", "e1", "e2", "e3", "p", "v",
                                                             "omega")}
-        V = np.maximum(_lyap(h.T), 1e-12).astype(np.float32)
+        V = np.log10(np.maximum(_lyap(h.T), 1e-12)).astype(np.float32)
         self.gui.plot_e.data = (col["t"], col["e1"], col["e2"], col["e3"], col["p"])
         self.gui.plot_u.data = (col["t"], col["v"], col["omega"])
         self.gui.plot_V.data = (col["t"], V)

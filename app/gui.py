@@ -80,13 +80,12 @@ def _clip(x: float, lo: float, hi: float) -> float:
     return min(max(x, lo), hi)
 
 
-def _plot(gui, title: str, names: tuple[str, ...], colours: tuple[str, ...],
-          log: bool = False) -> viser.GuiUplotHandle:
+def _plot(gui, title: str, names: tuple[str, ...], colours: tuple[str, ...]
+          ) -> viser.GuiUplotHandle:
     series = (uplot.Series(label="t (s)"),) + tuple(
         uplot.Series(label=n, stroke=c, width=1.5, scale="y") for n, c in zip(names, colours, strict=True))
-    empty = tuple(np.zeros(2, np.float32) + (1.0 if log else 0.0) for _ in range(len(series)))
-    scales = {"x": uplot.Scale(time=False, auto=True),
-              "y": uplot.Scale(distr=3 if log else 1, auto=True)}
+    empty = tuple(np.zeros(2, np.float32) for _ in range(len(series)))
+    scales = {"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True)}
     return gui.add_uplot(data=empty, series=series, title=title, scales=scales,
                          aspect=1.6)
 
@@ -164,7 +163,8 @@ def build_gui(server: viser.ViserServer, cfg: Config, preset: str) -> GuiHandles
         plot_e = _plot(gui, "e1, e2, e3, p", ("e1", "e2", "e3", "p"),
                        ("#e8590c", "#1c7ed6", "#2f9e44", "#9c36b5"))
         plot_u = _plot(gui, "v (m/s), ω (rad/s)", ("v", "ω"), ("#e8590c", "#1c7ed6"))
-        plot_V = _plot(gui, "V (log scale)", ("V",), ("#c92a2a",), log=True)
+        # log10 V on a linear axis: uPlot labels a log axis of small values "0"
+        plot_V = _plot(gui, "log10 V (V: the Lyapunov function)", ("log10 V",), ("#c92a2a",))
     return GuiHandles(preset_h, play, pause, step, reset, speed, status, readout, d, theta0,
                       k1, k2, Vd, p0, rate, switch, eps, control_rate, image, plot_e, plot_u,
                       plot_V, measurement, latency, pixel_noise, quantize, theta_noise,
