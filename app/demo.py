@@ -25,6 +25,7 @@ import viser
 
 from app import guard
 from app import scene as sc
+from app.gainmap import GainMap
 from app.gui import CONTROL_RATES, SPEEDS, GuiHandles, build_gui, rate_label, theta0_for_slider
 from app.sim_thread import COL, SimThread, world_distance
 from visservo import config
@@ -136,6 +137,7 @@ class Demo:
         self.server.initial_camera.position = (1.9, -2.7, 2.1)
         self.server.initial_camera.look_at = (0.0, 0.0, 0.5)
         self.sim = SimThread(cfg)
+        self.gainmap = GainMap()
         self.stats = Stats()
         self._stop = threading.Event()
         self._publisher = threading.Thread(target=self._publish_loop, name="visservo-publish",
@@ -174,6 +176,12 @@ class Demo:
         g.download_csv.on_click(self._download_csv)
         g.download_toml.on_click(self._download_toml)
         g.download_png.on_click(self._download_png)
+        g.map_run.on_click(self._on_map)
+
+    @_guarded
+    def _on_map(self, _event) -> None:
+        self.gui.map_status.content = self.gainmap.start(self.cfg, self.gui.map_x.value,
+                                                          self.gui.map_y.value)
 
     # -- exports: sent to the browser that asked; no path from a browser is ever used ----
     @_guarded
@@ -395,6 +403,14 @@ class Demo:
             f"**V** = {_lyap(row):.3g} &nbsp; **distance** = {100 * world_distance(row):.2f} cm")
         self._update_status()
         self.gui.eps_bound.content = eps_bound_text(snap.cfg)
+        self._publish_map()
+
+    def _publish_map(self) -> None:
+        if self.gainmap.busy or self._drawn.get("map_seq") != self.gainmap.seq:
+            self.gui.map_status.content = self.gainmap.progress
+        if self.gainmap.image is not None and self._drawn.get("map_seq") != self.gainmap.seq:
+            self._drawn["map_seq"] = self.gainmap.seq
+            self.gui.map_image.image = self.gainmap.image
 
     def _update_status(self) -> None:
         snap = self.sim.snapshot

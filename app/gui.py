@@ -13,6 +13,7 @@ import numpy as np
 import viser
 from viser import uplot
 
+from app.gainmap import AXES
 from visservo.config import Config
 
 APP_PRESETS = ("figure8", "circle")  # physical presets: they have world poses to show
@@ -62,6 +63,12 @@ class GuiHandles:
     download_csv: viser.GuiButtonHandle
     download_toml: viser.GuiButtonHandle
     download_png: viser.GuiButtonHandle
+    # gain map (error system of the current setup, computed in the background)
+    map_x: viser.GuiDropdownHandle
+    map_y: viser.GuiDropdownHandle
+    map_run: viser.GuiButtonHandle
+    map_status: viser.GuiMarkdownHandle
+    map_image: viser.GuiImageHandle
 
 
 ASSUMPTIONS_NOTE = (
@@ -159,6 +166,14 @@ def build_gui(server: viser.ViserServer, cfg: Config, preset: str) -> GuiHandles
         download_toml = gui.add_button("download settings (TOML)",
                                        hint="visservo run --config takes it back")
         download_png = gui.add_button("download camera image (PNG)")
+    with gui.add_folder("gain map", expand_by_default=False):
+        map_x = gui.add_dropdown("map x", tuple(AXES), initial_value="k1")
+        map_y = gui.add_dropdown("map y", tuple(AXES), initial_value="k2")
+        map_run = gui.add_button("compute map", hint="24 x 24 runs of the error system of the "
+                                                     "current setup, in the background")
+        map_status = gui.add_markdown("time after which |e| stays below 1e-2")
+        map_image = gui.add_image(np.full((380, 390, 3), 255, np.uint8), label="gain map",
+                                  format="png")
     with gui.add_folder("plots (last 60 s)"):
         plot_e = _plot(gui, "e1, e2, e3, p", ("e1", "e2", "e3", "p"),
                        ("#e8590c", "#1c7ed6", "#2f9e44", "#9c36b5"))
@@ -169,7 +184,8 @@ def build_gui(server: viser.ViserServer, cfg: Config, preset: str) -> GuiHandles
                       k1, k2, Vd, p0, rate, switch, eps, control_rate, image, plot_e, plot_u,
                       plot_V, measurement, latency, pixel_noise, quantize, theta_noise,
                       eps_bound, theta0_error, alpha_ratio, d_amplitude, d_period, on_origin,
-                      download_csv, download_toml, download_png)
+                      download_csv, download_toml, download_png, map_x, map_y, map_run,
+                      map_status, map_image)
 
 
 def theta0_for_slider(theta0: float) -> float:

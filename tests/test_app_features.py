@@ -104,3 +104,28 @@ def test_guard_takes_booleans_for_checkboxes_only(demo):
     assert check(demo.gui.quantize, True) == (True, True, "")
     ok, _, reason = check(demo.gui.quantize, "yes")
     assert not ok and "true or false" in reason
+
+
+def test_gain_map_in_the_background_while_the_run_goes_on(demo):
+    from app.gainmap import GRID, error_system_of
+
+    twin = error_system_of(demo.cfg)
+    first = simulate_first_row(demo.cfg)
+    assert twin.sim.mode == "error"
+    assert (twin.robot.e1, twin.robot.e2, twin.robot.e3) == pytest.approx(first, abs=1e-12)
+    t0 = demo.sim.snapshot.t
+    demo._on_map(None)
+    assert demo.gainmap.busy or demo.gainmap.image is not None
+    assert "already" in demo.gainmap.start(demo.cfg, "k1", "k2") or demo.gainmap.image is not None
+    assert wait_for(lambda: demo.gainmap.image is not None, timeout=90)
+    assert demo.sim.snapshot.t > t0 + 0.5  # the live run kept going
+    assert demo.gainmap.image.shape[2] == 3 and f"{GRID * GRID} runs" in demo.gainmap.progress
+    assert wait_for(lambda: "never settle" in demo.gui.map_status.content, timeout=5)
+    assert "different axes" in demo.gainmap.start(demo.cfg, "k1", "k1")
+
+
+def simulate_first_row(cfg):
+    from visservo import simulate
+
+    res = simulate.simulate(cfg, duration=0.0)
+    return tuple(res.e[0])
