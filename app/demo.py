@@ -100,6 +100,8 @@ PARAMS: tuple[tuple[str, str, str, Callable[[Any], Any], Callable[[Config], Any]
     ("d_amplitude", "camera", "d_amplitude", float, lambda c: min(c.camera.d_amplitude, 0.5)),
     ("d_period", "camera", "d_period", float, lambda c: max(2.0, min(30.0, c.camera.d_period))),
     ("on_origin", "reference", "on_image_origin", bool, lambda c: c.reference.on_image_origin),
+    ("d_hat_scale", "controller", "d_hat_scale", float,
+     lambda c: max(0.5, min(2.0, c.controller.d_hat_scale))),
 )
 RESTARTS = {"p0"}
 
@@ -177,6 +179,15 @@ class Demo:
         g.download_toml.on_click(self._download_toml)
         g.download_png.on_click(self._download_png)
         g.map_run.on_click(self._on_map)
+        g.compare.on_update(self._on_compare)
+
+    @_guarded
+    def _on_compare(self, _event) -> None:
+        self.sim.set_compare(self.gui.compare.value)
+        for frame in self.scene.baselines.values():
+            frame.visible = self.gui.compare.value
+        self.say("baselines " + ("on" if self.gui.compare.value else "off")
+                 + ": restarted from t = 0")
 
     @_guarded
     def _on_map(self, _event) -> None:
@@ -348,6 +359,9 @@ class Demo:
                              [row[COL["Xd"]], row[COL["Yd"]], 0.08]]], np.float32)
             if np.isfinite(seg).all():
                 self.scene.error_line.points = seg
+            for law, brow in (self.sim.snapshot.companions or {}).items():
+                sc.set_pose(self.scene.baselines[law], brow[COL["X"]], brow[COL["Y"]],
+                            brow[COL["theta"]])
         self.stats.scene_frames += 1
 
     def _trail_rows(self) -> np.ndarray:
@@ -438,6 +452,20 @@ class Demo:
         self.gui.plot_e.data = (col["t"], col["e1"], col["e2"], col["e3"], col["p"])
         self.gui.plot_u.data = (col["t"], col["v"], col["omega"])
         self.gui.plot_V.data = (col["t"], V)
+        self.gui.plot_dist.data = self._distance_plot(h)
+
+    def _distance_plot(self, h: np.ndarray) -> tuple[np.ndarray, ...]:
+        """World distance of each law on the paper law's time grid (NaN: not running)."""
+        t = h[:, COL["t"]]
+        series = [np.hypot(h[:, COL["X"]] - h[:, COL["Xd"]], h[:, COL["Y"]] - h[:, COL["Yd"]])]
+        comps = self.sim.companion_distances()
+        for law in ("kanayama", "adaptive"):
+            d = comps.get(law)
+            if d is None or len(d) < 2:
+                series.append(np.full_like(t, np.nan))
+            else:
+                series.append(np.interp(t, d[:, 0], d[:, 1], left=np.nan, right=np.nan))
+        return tuple(a.astype(np.float32) for a in (t, *series))
         self.stats.plots += 1
 
 

@@ -63,6 +63,10 @@ class GuiHandles:
     download_csv: viser.GuiButtonHandle
     download_toml: viser.GuiButtonHandle
     download_png: viser.GuiButtonHandle
+    # baselines beside the paper's law
+    compare: viser.GuiCheckboxHandle
+    d_hat_scale: viser.GuiSliderHandle
+    plot_dist: viser.GuiUplotHandle
     # gain map (error system of the current setup, computed in the background)
     map_x: viser.GuiDropdownHandle
     map_y: viser.GuiDropdownHandle
@@ -166,6 +170,15 @@ def build_gui(server: viser.ViserServer, cfg: Config, preset: str) -> GuiHandles
         download_toml = gui.add_button("download settings (TOML)",
                                        hint="visservo run --config takes it back")
         download_png = gui.add_button("download camera image (PNG)")
+    with gui.add_folder("baselines", expand_by_default=False):
+        compare = gui.add_checkbox("compare with baselines", False,
+                                   hint="restarts with Kanayama (red) and the adaptive law "
+                                        "(green) beside the paper's law (orange)")
+        gui.add_markdown("Kanayama et al. 1990 needs the world pose: it back-projects the "
+                         "image through an **assumed** camera d̂; the adaptive law learns 1/d.")
+        d_hat_scale = gui.add_slider("Kanayama d̂/d", 0.5, 2.0, 0.05,
+                                     _clip(k.d_hat_scale, 0.5, 2.0),
+                                     hint="1: a calibrated camera")
     with gui.add_folder("gain map", expand_by_default=False):
         map_x = gui.add_dropdown("map x", tuple(AXES), initial_value="k1")
         map_y = gui.add_dropdown("map y", tuple(AXES), initial_value="k2")
@@ -180,12 +193,14 @@ def build_gui(server: viser.ViserServer, cfg: Config, preset: str) -> GuiHandles
         plot_u = _plot(gui, "v (m/s), ω (rad/s)", ("v", "ω"), ("#e8590c", "#1c7ed6"))
         # log10 V on a linear axis: uPlot labels a log axis of small values "0"
         plot_V = _plot(gui, "log10 V (V: the Lyapunov function)", ("log10 V",), ("#c92a2a",))
+        plot_dist = _plot(gui, "world distance to the reference (m)",
+                          ("paper", "kanayama", "adaptive"), ("#e8590c", "#d62828", "#2f9e44"))
     return GuiHandles(preset_h, play, pause, step, reset, speed, status, readout, d, theta0,
                       k1, k2, Vd, p0, rate, switch, eps, control_rate, image, plot_e, plot_u,
                       plot_V, measurement, latency, pixel_noise, quantize, theta_noise,
                       eps_bound, theta0_error, alpha_ratio, d_amplitude, d_period, on_origin,
-                      download_csv, download_toml, download_png, map_x, map_y, map_run,
-                      map_status, map_image)
+                      download_csv, download_toml, download_png, compare, d_hat_scale,
+                      plot_dist, map_x, map_y, map_run, map_status, map_image)
 
 
 def theta0_for_slider(theta0: float) -> float:

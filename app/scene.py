@@ -29,6 +29,10 @@ class SceneHandles:
     ghost: viser.FrameHandle
     error_line: viser.LineSegmentsHandle
     frustum: viser.CameraFrustumHandle | None = None
+    baselines: dict | None = None  # law -> robot frame, shown while comparing
+
+
+BASELINE_COLOURS = {"kanayama": (214, 40, 40), "adaptive": (47, 158, 68)}
 
 
 def _cylinder(radius: float, width: float, n: int = 16) -> tuple[np.ndarray, np.ndarray]:
@@ -85,7 +89,11 @@ def build_static(server: viser.ViserServer) -> SceneHandles:
     ghost = add_robot(scene, "/ghost", GHOST_COLOUR, 0.35)
     error = scene.add_line_segments("/error", np.zeros((1, 2, 3), np.float32), (220, 30, 30),
                                     thickness=4.0, thickness_units="screen")
-    return SceneHandles(robot, ghost, error)
+    baselines = {}
+    for law, colour in BASELINE_COLOURS.items():
+        baselines[law] = add_robot(scene, f"/baseline_{law}", colour, 0.85)
+        baselines[law].visible = False
+    return SceneHandles(robot, ghost, error, baselines=baselines)
 
 
 def update_path(server: viser.ViserServer, cfg: Config) -> None:

@@ -26,6 +26,7 @@ log = logging.getLogger("visservo.app")
 COL = {name: i for i, name in enumerate(COLUMNS)}
 TICK_S = 1 / 120  # wall time between advances: finer than the 30 Hz publisher
 MAX_WALL_STEP_S = 0.1  # after a stall, do not try to catch up more than this
+COMPANION_LAWS = ("kanayama", "adaptive")
 HISTORY_ROWS = 6000  # 60 s of recorded rows at the presets' 10 ms
 
 
@@ -69,6 +70,7 @@ class Snapshot:
     run_id: int  # changes on every restart, so views can drop stale trails
     seen_px: tuple[float, float] | None = None  # vision: the centroid the law last used
     lost: bool = False  # vision: the robot is out of view
+    companions: dict | None = None  # baseline law -> its last row
 
 
 class SimThread(threading.Thread):
@@ -85,6 +87,10 @@ class SimThread(threading.Thread):
         self._run_id = 0
         self._seq = 0
         self.sim_time_played = 0.0  # simulated seconds advanced while playing
+        self.compare = False  # run the baseline laws beside the paper's
+        self._companions: dict[str, Stepper] = {}
+        self._companion_rows: dict[str, np.ndarray] = {}
+        self._companion_dist: dict[str, Ring] = {}
         self._restart(cfg)
 
     # -- commands, from any thread -------------------------------------------------
@@ -95,6 +101,15 @@ class SimThread(threading.Thread):
     def restart(self, cfg: Config) -> None:
         """Start over from t = 0 with cfg (preset, p(0), reset)."""
         self._commands.put(("restart", cfg))
+
+    def set_compare(self, on: bool) -> None:
+        """Run the baselines (kanayama, adaptive) beside the paper's law; restarts."""
+        self._commands.put(("compare", bool(on)))
+
+    def companion_distances(self) -> dict[str, np.ndarray]:
+        """Per baseline: rows of (t, world distance), oldest first, copies."""
+        with self._lock:
+            return {law: ring.ordered() for law, ring in self._companion_dist.items()}
 
     def play(self) -> None:
         self._commands.put(("play", None))
@@ -155,7 +170,12 @@ class SimThread(threading.Thread):
                 return
             if kind == "config":
                 self._stepper.configure(arg)
+                for law, comp in self._companions.items():
+                    comp.configure(arg.replace(controller={"kind": law}))
                 self._publish()
+            elif kind == "compare":
+                self.compare = arg
+                self._restart(self._stepper.cfg)
             elif kind == "restart":
                 self._restart(arg)
             elif kind == "play" and self._status == "ok":
@@ -182,7 +202,36 @@ class SimThread(threading.Thread):
             self._history.clear()
             self._history.extend(rows)
         self._last_row = rows[-1].copy()
+        self._start_companions(cfg)
         self._publish()
+
+    def _start_companions(self, cfg: Config) -> None:
+        self._companions, self._companion_rows = {}, {}
+        with self._lock:
+            self._companion_dist = {}
+        if not self.compare:
+            return
+        for law in COMPANION_LAWS:
+            comp = Stepper(cfg.replace(controller={"kind": law}))
+            rows, _ = comp.advance(0.0)
+            self._companions[law], self._companion_rows[law] = comp, rows[-1].copy()
+            with self._lock:
+                self._companion_dist[law] = Ring(HISTORY_ROWS, 2)
+
+    def _advance_companions(self) -> None:
+        """Each baseline to the paper law's time; one that diverges is dropped, with a note."""
+        for law, comp in list(self._companions.items()):
+            rows, status = comp.advance(self._stepper.t - comp.t)
+            if status != "ok" or not np.isfinite(rows).all():
+                del self._companions[law]
+                self._message = f"the {law} baseline diverged and was removed"
+                continue
+            if len(rows) > 1:
+                self._companion_rows[law] = rows[-1].copy()
+                dist = np.hypot(rows[1:, COL["X"]] - rows[1:, COL["Xd"]],
+                                rows[1:, COL["Y"]] - rows[1:, COL["Yd"]])
+                with self._lock:
+                    self._companion_dist[law].extend(np.column_stack([rows[1:, 0], dist]))
 
     def _advance_to(self, target: float) -> None:
         st = self._stepper
@@ -196,6 +245,8 @@ class SimThread(threading.Thread):
             with self._lock:
                 self._history.extend(rows[1:])  # rows[0] repeats the previous last row
             self._last_row = rows[-1].copy()
+        if self._companions:
+            self._advance_companions()
         if status != "ok" or not np.isfinite(st.y).all():
             self._diverged()
         self._publish()
@@ -226,7 +277,7 @@ class SimThread(threading.Thread):
             seen, lost = sensor.log.seen_px[-1], sensor.lost
         self._snapshot = Snapshot(self._seq, self._stepper.t, self._last_row, self.playing,
                                   self._status, self._message, self._stepper.cfg,
-                                  self._run_id, seen, lost)
+                                  self._run_id, seen, lost, dict(self._companion_rows))
 
 
 def world_distance(row: np.ndarray) -> float:

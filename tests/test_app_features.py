@@ -129,3 +129,27 @@ def simulate_first_row(cfg):
 
     res = simulate.simulate(cfg, duration=0.0)
     return tuple(res.e[0])
+
+
+def test_baselines_run_beside_the_paper_law_and_are_plotted(demo):
+    import numpy as np
+
+    demo.gui.compare.value = True
+    assert wait_for(lambda: set(demo.sim.snapshot.companions or {}) == {"kanayama", "adaptive"},
+                    timeout=10)
+    assert all(f.visible for f in demo.scene.baselines.values())
+    demo.gui.d_hat_scale.value = 1.5
+    assert wait_for(lambda: demo.sim._companions["kanayama"].cfg.controller.d_hat_scale == 1.5,
+                    timeout=3)
+    assert demo.sim._companions["kanayama"].cfg.controller.kind == "kanayama"
+
+    def plotted() -> bool:
+        t, paper, kan, ada = demo.gui.plot_dist.data
+        return len(t) > 20 and np.isfinite(kan[-5:]).all() and np.isfinite(ada[-5:]).all()
+
+    assert wait_for(plotted, timeout=15)
+    # the baselines move: their poses differ from the paper law's robot
+    rows = demo.sim.snapshot.companions
+    assert abs(rows["kanayama"][1] - demo.sim.snapshot.row[1]) > 1e-6
+    demo.gui.compare.value = False
+    assert wait_for(lambda: not demo.sim.snapshot.companions, timeout=5)
