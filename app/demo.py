@@ -100,6 +100,8 @@ PARAMS: tuple[tuple[str, str, str, Callable[[Any], Any], Callable[[Config], Any]
     ("d_amplitude", "camera", "d_amplitude", float, lambda c: min(c.camera.d_amplitude, 0.5)),
     ("d_period", "camera", "d_period", float, lambda c: max(2.0, min(30.0, c.camera.d_period))),
     ("on_origin", "reference", "on_image_origin", bool, lambda c: c.reference.on_image_origin),
+    ("oc1", "camera", "oc1", float, lambda c: max(-1.0, min(1.5, c.camera.oc1))),
+    ("oc2", "camera", "oc2", float, lambda c: max(-1.0, min(1.5, c.camera.oc2))),
     ("d_hat_scale", "controller", "d_hat_scale", float,
      lambda c: max(0.5, min(2.0, c.controller.d_hat_scale))),
 )

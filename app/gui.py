@@ -59,6 +59,8 @@ class GuiHandles:
     d_amplitude: viser.GuiSliderHandle
     d_period: viser.GuiSliderHandle
     on_origin: viser.GuiCheckboxHandle
+    oc1: viser.GuiSliderHandle
+    oc2: viser.GuiSliderHandle
     # exports (browser downloads; nothing is written on the server)
     download_csv: viser.GuiButtonHandle
     download_toml: viser.GuiButtonHandle
@@ -165,6 +167,10 @@ def build_gui(server: viser.ViserServer, cfg: Config, preset: str) -> GuiHandles
                                   _clip(c.d_period, 2.0, 30.0))
         on_origin = gui.add_checkbox("path on the image origin", r.on_image_origin,
                                      hint="centre the path on the floor point seen at O1")
+        oc1 = gui.add_slider("Oc u (where O1 lies)", -1.0, 1.5, 0.01, _clip(c.oc1, -1.0, 1.5),
+                             hint="the optical axis in the image frame: moves the image "
+                                  "origin O1 on the floor (transients change, not the limit)")
+        oc2 = gui.add_slider("Oc v", -1.0, 1.5, 0.01, _clip(c.oc2, -1.0, 1.5))
     with gui.add_folder("export", expand_by_default=False):
         download_csv = gui.add_button("download run (CSV)", hint="the last 60 s, every column")
         download_toml = gui.add_button("download settings (TOML)",
@@ -199,6 +205,7 @@ def build_gui(server: viser.ViserServer, cfg: Config, preset: str) -> GuiHandles
                       k1, k2, Vd, p0, rate, switch, eps, control_rate, image, plot_e, plot_u,
                       plot_V, measurement, latency, pixel_noise, quantize, theta_noise,
                       eps_bound, theta0_error, alpha_ratio, d_amplitude, d_period, on_origin,
+                      oc1, oc2,
                       download_csv, download_toml, download_png, compare, d_hat_scale,
                       plot_dist, map_x, map_y, map_run, map_status, map_image)
 

@@ -63,7 +63,9 @@ def test_assumption_controls_reach_the_simulation(demo):
     g.alpha_ratio.value = 1.2
     g.d_amplitude.value = 0.3
     g.on_origin.value = True
-    assert wait_for(lambda: (demo.sim.config.controller.theta0_hat_error == -0.2
+    g.oc1.value = 0.2
+    assert wait_for(lambda: (demo.sim.config.camera.oc1 == 0.2
+                             and demo.sim.config.controller.theta0_hat_error == -0.2
                              and demo.sim.config.camera.alpha_ratio == 1.2
                              and demo.sim.config.camera.d_amplitude == 0.3
                              and demo.sim.config.reference.on_image_origin), timeout=3)
