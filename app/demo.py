@@ -455,6 +455,7 @@ class Demo:
         self.gui.plot_u.data = (col["t"], col["v"], col["omega"])
         self.gui.plot_V.data = (col["t"], V)
         self.gui.plot_dist.data = self._distance_plot(h)
+        self.stats.plots += 1
 
     def _distance_plot(self, h: np.ndarray) -> tuple[np.ndarray, ...]:
         """World distance of each law on the paper law's time grid (NaN: not running)."""
@@ -468,7 +469,6 @@ class Demo:
             else:
                 series.append(np.interp(t, d[:, 0], d[:, 1], left=np.nan, right=np.nan))
         return tuple(a.astype(np.float32) for a in (t, *series))
-        self.stats.plots += 1
 
 
 def eps_bound_text(cfg: Config) -> str:
