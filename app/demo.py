@@ -10,13 +10,18 @@ from __future__ import annotations
 
 import functools
 import io
+import json
 import logging
 import math
+import re
+import tempfile
 import threading
 import time
+import zipfile
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import cv2
@@ -26,15 +31,27 @@ import viser
 from app import guard
 from app import scene as sc
 from app.gainmap import GainMap
-from app.gui import CONTROL_RATES, SPEEDS, GuiHandles, build_gui, rate_label, theta0_for_slider
+from app.gui import (
+    CONTROL_RATES,
+    DRIVE_OMEGA_MAX,
+    DRIVE_V_MAX,
+    PENDANT,
+    SPEEDS,
+    GuiHandles,
+    build_gui,
+    rate_label,
+    theta0_for_slider,
+)
 from app.sim_thread import COL, SimThread, world_distance
-from visservo import config
+from visservo import config, report
+from visservo import recording as rec_io
 from visservo.camera import world_to_image
 from visservo.config import Config, ConfigError
 from visservo.controllers import lyapunov
 from visservo.loop import COLUMNS
 from visservo.references import lap_time, path_points, reference_from_config
 from visservo.render import CameraView, background, render_camera_view
+from visservo.simulate import SimResult, rows_to_data, timing
 from visservo.vision import stability_bound_eps
 
 log = logging.getLogger("visservo.app")
@@ -49,6 +66,9 @@ TRAIL_SECONDS = 15.0
 TRAIL_POINTS = 200
 STEP_S = 0.05
 MESSAGE_SECONDS = 15.0  # how long a rejection message stays in the status line
+PENDANT_STEP = {"faster": (0.05, 0.0), "slower": (-0.05, 0.0), "left": (0.0, 0.25),
+                "right": (0.0, -0.25)}  # per key press (a held key repeats)
+MAX_UPLOAD_BYTES = 4 << 20  # a 10-minute recording at 30 Hz is about 0.7 MB
 
 
 @dataclass
@@ -124,12 +144,17 @@ class Demo:
     """The app: build with a Config, start(), stop()."""
 
     def __init__(self, cfg: Config, preset: str = "figure8", host: str = "127.0.0.1",
-                 port: int = 8080, verbose: bool = False) -> None:
+                 port: int = 8080, verbose: bool = False, out_dir: str | Path | None = None
+                 ) -> None:
         if cfg.sim.mode != "physical":
             raise ConfigError("the web app shows world poses and needs sim.mode = physical; "
                               "run the 'paper' preset (error mode) with: visservo run --preset "
                               "paper --out DIR")
         self.cfg = cfg  # the config in force on the GUI side (the sim gets copies)
+        # recordings are saved here under names the server chooses, never a browser's
+        self.out_dir = Path(out_dir) if out_dir else Path(tempfile.mkdtemp(prefix="visservo-"))
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.recording: tuple[rec_io.Recording, Path] | None = None  # the last one, for repeat
         self._lock = threading.RLock()
         self._syncing = False
         self._message, self._message_until = "", 0.0
@@ -182,6 +207,180 @@ class Demo:
         g.download_png.on_click(self._download_png)
         g.map_run.on_click(self._on_map)
         g.compare.on_update(self._on_compare)
+        g.download_json.on_click(self._download_json)
+        g.download_video.on_click(self._download_video)
+        g.download_figures.on_click(self._download_figures)
+        self._wire_teach()
+
+    # -- teach and repeat (§2.2) ----------------------------------------------------------
+    def _wire_teach(self) -> None:
+        g = self.gui
+        g.teach.on_update(self._on_teach)
+        g.pendant.on_click(lambda e: self._pendant(PENDANT[e.target.value][1]))
+        for action, command in g.keys.items():
+            command.on_trigger(functools.partial(lambda a, _e: self._pendant(a), action))
+        g.drive_v.on_update(self._on_drive)
+        g.drive_omega.on_update(self._on_drive)
+        g.record.on_click(self._on_record)
+        g.stop_record.on_click(self._on_record)
+        g.repeat.on_click(self._on_repeat)
+        g.download_recording.on_click(self._download_recording)
+        g.upload_recording.on_upload(self._on_upload)
+
+    @_guarded
+    def _on_teach(self, _event) -> None:
+        if self._syncing:
+            return
+        on = self.gui.teach.value
+        self._set_pendant(0.0, 0.0)
+        self.sim.set_teach(on)
+        if on:
+            self.sim.play()
+            self.say("teach mode: drive with W/A/S/D (X stops) or the pendant buttons, "
+                     "then start recording")
+        else:
+            self.say("teach mode off: the law tracks the reference again from t = 0")
+
+    @_guarded
+    def _pendant(self, action: str) -> None:
+        if not self.gui.teach.value:
+            self.say("switch teach mode on (folder 'teach and repeat') to drive the robot")
+            return
+        dv, dw = PENDANT_STEP.get(action, (0.0, 0.0))
+        if action == "stop":
+            self._set_pendant(0.0, 0.0)
+        else:
+            self._set_pendant(self.gui.drive_v.value + dv, self.gui.drive_omega.value + dw)
+
+    def _set_pendant(self, v: float, omega: float) -> None:
+        """Move the pendant sliders; their callback sends the command."""
+        self.gui.drive_v.value = round(min(max(v, -DRIVE_V_MAX), DRIVE_V_MAX), 2)
+        self.gui.drive_omega.value = round(min(max(omega, -DRIVE_OMEGA_MAX), DRIVE_OMEGA_MAX), 2)
+        self.sim.drive(self.gui.drive_v.value, self.gui.drive_omega.value)
+
+    @_guarded
+    def _on_drive(self, _event) -> None:
+        self.sim.drive(self.gui.drive_v.value, self.gui.drive_omega.value)
+
+    @_guarded
+    def _on_record(self, event) -> None:
+        start = event.target is self.gui.record
+        if not self.gui.teach.value:
+            self.say("switch teach mode on first: recording is part of teaching")
+            return
+        self.sim.record(start)
+        self.say("recording: the camera's frames are kept" if start else
+                 "recording stopped")
+
+    def _take_recording(self) -> None:
+        """A finished recording from the simulation thread: check it, save it, keep it."""
+        frames = self.sim.take_recording()
+        if frames is None:
+            return
+        try:
+            rec, dropped = rec_io.recording_from_frames(frames, "recording")
+        except ConfigError as exc:
+            self.say(f"not saved: {exc}")
+            return
+        cam = self.sim.config.camera
+        note = (f"taught in the web app ({len(rec.t)} frames); camera d = {cam.d:g}, "
+                f"theta0 = {cam.theta0:g}" + (f"; {dropped}" if dropped else ""))
+        self._keep_recording(rec, "teach", note)
+        self.say(f"recorded {rec.duration:.1f} s ({len(rec.t)} frames)"
+                 + (f"; {dropped}" if dropped else "")
+                 + f": saved as {self.recording[1]}; press 'repeat' to track it")
+
+    def _keep_recording(self, rec: rec_io.Recording, kind: str, note: str) -> None:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        path = self.out_dir / f"{kind}-{stamp}.csv"
+        n = 1
+        while path.exists():
+            n += 1
+            path = self.out_dir / f"{kind}-{stamp}-{n}.csv"
+        rec_io.save_recording(path, rec, note)
+        self.recording = (rec, path)
+
+    def recording_text(self) -> str:
+        """The last recording, as its file holds it."""
+        rec, path = self.recording
+        return path.read_text(encoding="utf-8")
+
+    def recording_vd_needed(self) -> float:
+        """The Vd that Assumption 1 asks of the last recording at the current settings."""
+        rec, _ = self.recording
+        table = rec_io.reference_table(rec, self.cfg.camera)
+        return rec_io.max_speed(table) * self.cfg.reference.rate
+
+    @_guarded
+    def _on_repeat(self, event) -> None:
+        if self.recording is None:
+            self.say("nothing to repeat: record (teach mode) or load a recording first")
+            return
+        with self._lock:
+            try:
+                new = self.cfg.replace(reference={"kind": "recorded",
+                                                  "file": str(self.recording[1])})
+            except ConfigError as exc:
+                self.say(f"rejected: {exc}")
+                return
+            self.cfg = new
+            if self.gui.teach.value:
+                self._syncing = True
+                try:
+                    self.gui.teach.value = False
+                finally:
+                    self._syncing = False
+                self.sim.set_teach(False)
+            self.sim.restart(new)
+            self.sim.play()
+        need, vd = self.recording_vd_needed(), new.controller.Vd
+        verdict = ("Assumption 1 holds" if vd >= need else
+                   "**Assumption 1 fails: raise Vd**")
+        self.say(f"repeat: tracking {self.recording[1].name} from t = 0; it needs "
+                 f"Vd ≥ {need:.3g} m/s, Vd = {vd:g}: {verdict}")
+
+    @_guarded
+    def _download_recording(self, event) -> None:
+        if self.recording is None:
+            self.say("no recording yet: record one in teach mode, or load one")
+            return
+        self._send(event, self.recording[1].name, self.recording_text().encode())
+
+    @_guarded
+    def _on_upload(self, event) -> None:
+        up = event.target.value
+        shown = re.sub(r"[^\w.\- ]", "_", str(up.name))[:60] or "the file"  # only displayed
+        if len(up.content) > MAX_UPLOAD_BYTES:
+            self.say(f"rejected: {shown} is {len(up.content) >> 10} KB; a recording may have "
+                     f"at most {MAX_UPLOAD_BYTES >> 20} MB")
+            return
+        try:
+            rec = rec_io.parse_recording(up.content.decode("utf-8"), f"recording {shown}")
+            rec_io.reference_table(rec, self.cfg.camera)
+        except UnicodeDecodeError:
+            self.say(f"rejected: recording {shown} is not UTF-8 text (a CSV t,m1,m2,theta)")
+            return
+        except ConfigError as exc:
+            self.say(f"rejected: {exc}")
+            return
+        self._keep_recording(rec, "loaded", f"loaded in the web app from {shown}")
+        self.say(f"loaded {shown}: {rec.duration:.1f} s, {len(rec.t)} frames; press "
+                 f"'repeat' to track it")
+
+    def _teach_text(self, snap) -> str:
+        parts = []
+        t = snap.teach
+        if t is not None:
+            parts.append(f"**teaching**: v = {t.nu:.2f} m/s, ω = {t.omega:.2f} rad/s")
+            if t.recording:
+                parts.append(f"● **recording** {t.seconds:.1f} s, {t.frames} frames")
+        if self.recording is not None:
+            rec, path = self.recording
+            parts.append(f"last recording: {path.name}, {rec.duration:.1f} s, "
+                         f"{len(rec.t)} frames; needs Vd ≥ {self.recording_vd_needed():.3g} m/s")
+        if snap.cfg.reference.kind == "recorded" and t is None:
+            parts.append(f"tracking {Path(snap.cfg.reference.file).name}")
+        return "  \n".join(parts) or "no recording yet"
 
     @_guarded
     def _on_compare(self, _event) -> None:
@@ -216,6 +415,50 @@ class Demo:
             return
         ok, png = cv2.imencode(".png", img[:, :, ::-1])
         self._send(event, "visservo_camera.png", png.tobytes())
+
+    def history_result(self) -> SimResult | None:
+        """The last 60 s as a SimResult (what the CLI's reports take), or None if too short."""
+        hist = self.sim.history()
+        if len(hist) < 2:
+            return None
+        cfg = self.sim.config
+        dt, _ = timing(cfg)
+        period = 1.0 / cfg.sim.control_rate if cfg.sim.control_rate > 0 else 0.0
+        return SimResult(cfg, rows_to_data(hist), dt, period)
+
+    @_guarded
+    def _download_json(self, event) -> None:
+        res = self.history_result()
+        if res is None:
+            self.say("nothing to export yet")
+            return
+        s = report.summary(res)
+        s["t_start"] = float(res.t[0])
+        self._send(event, "visservo_summary.json", (json.dumps(s, indent=2) + "\n").encode())
+
+    @_guarded
+    def _download_video(self, event) -> None:
+        res = self.history_result()
+        if res is None:
+            self.say("nothing to export yet")
+            return
+        self.say("rendering the camera video…")
+        with tempfile.TemporaryDirectory(prefix="visservo-video-") as tmp:
+            path = report.write_video(res, Path(tmp) / "camera.mp4")
+            self._send(event, "visservo_camera.mp4", path.read_bytes())
+
+    @_guarded
+    def _download_figures(self, event) -> None:
+        res = self.history_result()
+        if res is None:
+            self.say("nothing to export yet")
+            return
+        buf = io.BytesIO()
+        with tempfile.TemporaryDirectory(prefix="visservo-figures-") as tmp, \
+                zipfile.ZipFile(buf, "w") as zf:
+            for path in report.write_figures(res, Path(tmp)):
+                zf.write(path, path.name)
+        self._send(event, "visservo_figures.zip", buf.getvalue())
 
     def _send(self, event, name: str, content: bytes) -> None:
         if event is None or event.client is None:
@@ -325,7 +568,7 @@ class Demo:
                 self._sync_static(snap.cfg)
                 if snap.seq != last_seq:
                     last_seq = snap.seq
-                    self._publish_poses(snap.row)
+                    self._publish_poses(snap)
                 now = time.perf_counter()
                 for job in [j for j, t in due.items() if now >= t]:
                     # accumulate, so 20 Hz on 30 Hz ticks averages 20 Hz (not 15)
@@ -353,8 +596,11 @@ class Demo:
             xy = path_points(ref, lap if math.isfinite(lap) else 20.0, 300)
             self._drawn["path_m"] = np.stack(world_to_image(cfg.camera, xy[:, 0], xy[:, 1]), 1)
 
-    def _publish_poses(self, row: np.ndarray) -> None:
+    def _publish_poses(self, snap) -> None:
+        row, teaching = snap.row, snap.teach is not None
         with self.server.atomic():
+            if self.scene.ghost.visible == teaching:  # no reference while teaching
+                self.scene.ghost.visible = self.scene.error_line.visible = not teaching
             sc.set_pose(self.scene.robot, row[COL["X"]], row[COL["Y"]], row[COL["theta"]])
             sc.set_pose(self.scene.ghost, row[COL["Xd"]], row[COL["Yd"]], row[COL["thetad"]])
             seg = np.array([[[row[COL["X"]], row[COL["Y"]], 0.08],
@@ -381,6 +627,8 @@ class Demo:
             robot_trail=tr[:, [COL["m1"], COL["m2"]]], ghost_trail=tr[:, [COL["md1"], COL["md2"]]],
             path=self._drawn["path_m"], t=snap.t, e_norm=_e_norm(row),
             detected_px=snap.seen_px, lost=snap.lost)
+        if snap.teach is not None:  # no reference while teaching
+            view = replace(view, ghost=None, ghost_trail=view.ghost_trail[:0])
         t0 = time.perf_counter()
         img = render_camera_view(cam, view, background(cam, view.path))
         self.stats.render_ms.append(1e3 * (time.perf_counter() - t0))
@@ -411,14 +659,17 @@ class Demo:
         if self._drawn.get("trail_seq") != snap.seq:
             self._drawn["trail_seq"] = snap.seq
             with self.server.atomic():
+                ghost = tr[:, [COL["Xd"], COL["Yd"]]]
                 sc.update_trails(self.server, tr[:, [COL["X"], COL["Y"]]],
-                                 tr[:, [COL["Xd"], COL["Yd"]]])
+                                 ghost[:0] if snap.teach is not None else ghost)
         row = snap.row
         self.gui.readout.content = (
             f"**t** = {snap.t:.2f} s &nbsp; **|e|** = {_e_norm(row):.3g} &nbsp; "
             f"**V** = {_lyap(row):.3g} &nbsp; **distance** = {100 * world_distance(row):.2f} cm")
         self._update_status()
         self.gui.eps_bound.content = eps_bound_text(snap.cfg)
+        self._take_recording()
+        self.gui.teach_status.content = self._teach_text(snap)
         self._publish_map()
 
     def _publish_map(self) -> None:

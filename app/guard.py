@@ -37,7 +37,12 @@ def check(handle: Any, value: Any) -> tuple[bool, Any, str]:
     """(accepted, value to apply, reason if refused) for a browser's value of handle."""
     impl = handle._impl
     if impl.is_button:
-        return True, True, ""
+        options = tuple(getattr(handle, "options", ()) or ())  # a button group
+        if not options:
+            return True, True, ""
+        if isinstance(value, str) and value in options:
+            return True, value, ""
+        return False, None, f"{value!r:.40}: not one of {', '.join(options)}"
     current = impl.value
     label = getattr(handle, "label", "?")
     if isinstance(current, bool):  # a checkbox

@@ -20,6 +20,16 @@ APP_PRESETS = ("figure8", "circle")  # physical presets: they have world poses t
 CONTROL_RATES = {"continuous": 0.0, "30 Hz": 30.0, "60 Hz": 60.0, "120 Hz": 120.0}
 SPEEDS = {"×0.25": 0.25, "×0.5": 0.5, "×1": 1.0, "×2": 2.0, "×4": 4.0, "×8": 8.0}
 BLANK_IMAGE = np.zeros((480, 640, 3), np.uint8)
+# the teach pendant: button -> (hotkey, what it does); steps in app.demo.PENDANT_STEP
+PENDANT = {"◀A": ("A", "left"), "▲W": ("W", "faster"), "■X": ("X", "stop"),
+           "▼S": ("S", "slower"), "▶D": ("D", "right")}
+DRIVE_V_MAX, DRIVE_OMEGA_MAX = 0.5, 2.0
+TEACH_NOTE = (
+    "The paper's §2.2: an operator drives the robot while the fixed camera records. Switch "
+    "teach mode on, drive with the keys **W/S** (faster, slower), **A/D** (turn left, right), "
+    "**X** (stop) or the buttons, and record. The camera records at its frame rate through "
+    "vision (the noise set under *vision in the loop*; 30 Hz if the control is continuous). "
+    "*Repeat* then tracks the recording from t = 0.")
 
 
 @dataclass
@@ -75,6 +85,22 @@ class GuiHandles:
     map_run: viser.GuiButtonHandle
     map_status: viser.GuiMarkdownHandle
     map_image: viser.GuiImageHandle
+    # teach and repeat (§2.2)
+    teach: viser.GuiCheckboxHandle
+    pendant: viser.GuiButtonGroupHandle
+    drive_v: viser.GuiSliderHandle
+    drive_omega: viser.GuiSliderHandle
+    record: viser.GuiButtonHandle
+    stop_record: viser.GuiButtonHandle
+    teach_status: viser.GuiMarkdownHandle
+    repeat: viser.GuiButtonHandle
+    download_recording: viser.GuiButtonHandle
+    upload_recording: viser.GuiUploadButtonHandle
+    keys: dict[str, viser.CommandHandle]  # pendant action -> its hotkey command
+    # more exports
+    download_json: viser.GuiButtonHandle
+    download_video: viser.GuiButtonHandle
+    download_figures: viser.GuiButtonHandle
 
 
 ASSUMPTIONS_NOTE = (
@@ -141,6 +167,7 @@ def build_gui(server: viser.ViserServer, cfg: Config, preset: str) -> GuiHandles
     with gui.add_folder("reference"):
         rate = gui.add_slider("reference speed", 0.25, 4.0, 0.05, _clip(r.rate, 0.25, 4.0),
                               hint="time scale of the reference: ×2 runs it twice as fast")
+    teach_h = _teach_folder(gui)
     v = cfg.vision
     with gui.add_folder("vision in the loop", expand_by_default=False):
         measurement = gui.add_dropdown(
@@ -176,6 +203,12 @@ def build_gui(server: viser.ViserServer, cfg: Config, preset: str) -> GuiHandles
         download_toml = gui.add_button("download settings (TOML)",
                                        hint="visservo run --config takes it back")
         download_png = gui.add_button("download camera image (PNG)")
+        download_json = gui.add_button("download summary (JSON)",
+                                       hint="headline figures of the last 60 s and the settings")
+        download_video = gui.add_button("download camera video (MP4)",
+                                        hint="the camera view of the last 60 s, 25 frames/s")
+        download_figures = gui.add_button("download figures (ZIP of PNG)",
+                                          hint="errors, inputs, V and paths of the last 60 s")
     with gui.add_folder("baselines", expand_by_default=False):
         compare = gui.add_checkbox("compare with baselines", False,
                                    hint="restarts with Kanayama (red) and the adaptive law "
@@ -207,7 +240,36 @@ def build_gui(server: viser.ViserServer, cfg: Config, preset: str) -> GuiHandles
                       eps_bound, theta0_error, alpha_ratio, d_amplitude, d_period, on_origin,
                       oc1, oc2,
                       download_csv, download_toml, download_png, compare, d_hat_scale,
-                      plot_dist, map_x, map_y, map_run, map_status, map_image)
+                      plot_dist, map_x, map_y, map_run, map_status, map_image, **teach_h,
+                      download_json=download_json, download_video=download_video,
+                      download_figures=download_figures)
+
+
+def _teach_folder(gui) -> dict:
+    """Teach and repeat: the pendant, its hotkeys, recording, repeat, load and save."""
+    with gui.add_folder("teach and repeat", expand_by_default=False):
+        gui.add_markdown(TEACH_NOTE)
+        h = {"teach": gui.add_checkbox("teach mode (drive by hand)", False,
+                                       hint="the pendant drives the robot from where it is; "
+                                            "off: the law tracks again from t = 0")}
+        h["pendant"] = gui.add_button_group("pendant", tuple(PENDANT))
+        h["drive_v"] = gui.add_slider("pendant v (m/s)", -DRIVE_V_MAX, DRIVE_V_MAX, 0.01, 0.0)
+        h["drive_omega"] = gui.add_slider("pendant ω (rad/s)", -DRIVE_OMEGA_MAX,
+                                          DRIVE_OMEGA_MAX, 0.05, 0.0)
+        h["record"] = gui.add_button("start recording", hint="teach mode only")
+        h["stop_record"] = gui.add_button("stop recording",
+                                          hint="saves it on the server and keeps it for repeat")
+        h["teach_status"] = gui.add_markdown("no recording yet")
+        h["repeat"] = gui.add_button("repeat: track the recording",
+                                     hint="the recording becomes the reference; restarts")
+        h["download_recording"] = gui.add_button("download recording (CSV)")
+        h["upload_recording"] = gui.add_upload_button(
+            "load a recording (CSV)", mime_type="text/csv",
+            hint="columns t,m1,m2,theta (visservo teach writes them)")
+    h["keys"] = {action: gui.add_command(f"pendant: {action}", hotkey=key,
+                                         description="teach mode: drive the robot")
+                 for key, action in PENDANT.values()}
+    return h
 
 
 def theta0_for_slider(theta0: float) -> float:

@@ -7,6 +7,7 @@ import signal
 import sys
 import threading
 import time
+from pathlib import Path
 
 from app.demo import Demo
 from visservo import config
@@ -49,7 +50,13 @@ def serve_main(args: argparse.Namespace) -> int:
               file=sys.stderr)
     preset = args.preset or "figure8"
     cfg = config.load(preset, args.config, args.overrides)
-    demo = Demo(cfg, preset=preset, host=args.host, port=args.port)
+    out = getattr(args, "out", None)
+    if out is not None and Path(out).exists() and not Path(out).is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a folder")
+    try:
+        demo = Demo(cfg, preset=preset, host=args.host, port=args.port, out_dir=out)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set())
                 for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -57,6 +64,8 @@ def serve_main(args: argparse.Namespace) -> int:
         demo.start()
         print(f"visservo: serving on http://{args.host}:{demo.port}"
               + (f" (headless for {duration:g} s)" if duration else " - Ctrl-C to stop"),
+              flush=True)
+        print(f"visservo: recordings made in the browser are saved in {demo.out_dir}",
               flush=True)
         # Poll: a signal may land on another thread, and then the main thread only runs
         # the Python handler once it wakes up by itself.

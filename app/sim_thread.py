@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from visservo.config import Config
+from visservo.controllers import PendantController
 from visservo.loop import COLUMNS
 from visservo.simulate import Stepper
 
@@ -28,6 +29,25 @@ TICK_S = 1 / 120  # wall time between advances: finer than the 30 Hz publisher
 MAX_WALL_STEP_S = 0.1  # after a stall, do not try to catch up more than this
 COMPANION_LAWS = ("kanayama", "adaptive")
 HISTORY_ROWS = 6000  # 60 s of recorded rows at the presets' 10 ms
+TEACH_RATE = 30.0  # camera frame rate while teaching when the run's camera is continuous
+MAX_RECORDING_S = 600.0  # a recording stops by itself after 10 minutes (bounded memory)
+
+
+def teach_config(cfg: Config) -> Config:
+    """What runs while teaching: the camera records at its frame rate through vision."""
+    rate = cfg.sim.control_rate if cfg.sim.control_rate > 0 else TEACH_RATE
+    return cfg.replace(sim={"control_rate": rate}, vision={"measurement": "vision"})
+
+
+@dataclass(frozen=True)
+class TeachStatus:
+    """Teach mode as last published: the pendant's command and the recording so far."""
+
+    nu: float
+    omega: float
+    recording: bool
+    seconds: float  # recorded so far (0 when not recording)
+    frames: int
 
 
 class Ring:
@@ -71,6 +91,7 @@ class Snapshot:
     seen_px: tuple[float, float] | None = None  # vision: the centroid the law last used
     lost: bool = False  # vision: the robot is out of view
     companions: dict | None = None  # baseline law -> its last row
+    teach: TeachStatus | None = None  # None: the law tracks the reference
 
 
 class SimThread(threading.Thread):
@@ -91,6 +112,9 @@ class SimThread(threading.Thread):
         self._companions: dict[str, Stepper] = {}
         self._companion_rows: dict[str, np.ndarray] = {}
         self._companion_dist: dict[str, Ring] = {}
+        self._teaching = False
+        self._recording_t0 = 0.0
+        self._finished: list[list[tuple[float, ...]]] = []  # recordings not yet taken
         self._restart(cfg)
 
     # -- commands, from any thread -------------------------------------------------
@@ -110,6 +134,23 @@ class SimThread(threading.Thread):
         """Per baseline: rows of (t, world distance), oldest first, copies."""
         with self._lock:
             return {law: ring.ordered() for law, ring in self._companion_dist.items()}
+
+    def set_teach(self, on: bool) -> None:
+        """Teach mode: the pendant drives the robot from where it is; off: restart."""
+        self._commands.put(("teach", bool(on)))
+
+    def drive(self, nu: float, omega: float) -> None:
+        """The pendant's command (teach mode only)."""
+        self._commands.put(("drive", (float(nu), float(omega))))
+
+    def record(self, on: bool) -> None:
+        """Start or stop recording the camera's frames (teach mode only)."""
+        self._commands.put(("record", bool(on)))
+
+    def take_recording(self) -> list[tuple[float, ...]] | None:
+        """The frames of the last finished recording, once: (t, status, m1, m2, theta)."""
+        with self._lock:
+            return self._finished.pop(0) if self._finished else None
 
     def play(self) -> None:
         self._commands.put(("play", None))
@@ -169,7 +210,7 @@ class SimThread(threading.Thread):
             except queue.Empty:
                 return
             if kind == "config":
-                self._stepper.configure(arg)
+                self._configure(arg)
                 for law, comp in self._companions.items():
                     comp.configure(arg.replace(controller={"kind": law}))
                 self._publish()
@@ -189,11 +230,50 @@ class SimThread(threading.Thread):
                 self._advance_to(self._stepper.t + arg)
             elif kind == "speed":
                 self.speed = float(arg)
+            elif kind == "teach":
+                self._set_teach(arg)
+            elif kind == "drive" and self._teaching:
+                self._stepper.controller = PendantController(*arg)
+                self._publish()
+            elif kind == "record" and self._teaching:
+                self._set_recording(arg)
+
+    def _configure(self, cfg: Config) -> None:
+        if self._teaching:
+            self._stepper.configure(teach_config(cfg), controller=self._stepper.controller)
+        else:
+            self._stepper.configure(cfg)
+
+    def _set_teach(self, on: bool) -> None:
+        if on == self._teaching:
+            return
+        cfg = self._stepper.cfg
+        if not on:  # back to tracking: the law takes over again from t = 0
+            self._set_recording(False)
+            self._teaching = False
+            self._restart(cfg)
+            return
+        self._teaching = True
+        self._start_companions(cfg)  # clears them: the baselines sit out the teaching
+        self._stepper.configure(teach_config(cfg), controller=PendantController())
+        self._publish()
+
+    def _set_recording(self, on: bool) -> None:
+        st = self._stepper
+        if on and st.frame_sink is None:
+            st.frame_sink, self._recording_t0 = [], st.t
+        elif not on and st.frame_sink is not None:
+            with self._lock:
+                self._finished = [st.frame_sink]  # only the newest waits to be taken
+            st.frame_sink = None
+        self._publish()
 
     def _restart(self, cfg: Config) -> None:
         if getattr(self, "_status", "ok") != "ok":
             self.playing = True  # the run was paused by a divergence, not by the user
-        self._stepper = Stepper(cfg)
+        # teaching goes on through a reset or preset, with the pendant's command
+        pendant = self._stepper.controller if self._teaching else None
+        self._stepper = Stepper(teach_config(cfg) if self._teaching else cfg, pendant)
         self._target = 0.0
         self._status, self._message = "ok", ""
         self._run_id += 1
@@ -209,7 +289,7 @@ class SimThread(threading.Thread):
         self._companions, self._companion_rows = {}, {}
         with self._lock:
             self._companion_dist = {}
-        if not self.compare:
+        if not self.compare or self._teaching:
             return
         for law in COMPANION_LAWS:
             comp = Stepper(cfg.replace(controller={"kind": law}))
@@ -247,6 +327,10 @@ class SimThread(threading.Thread):
             self._last_row = rows[-1].copy()
         if self._companions:
             self._advance_companions()
+        sink = st.frame_sink
+        if sink is not None and st.t - self._recording_t0 >= MAX_RECORDING_S:
+            self._set_recording(False)
+            self._message = f"the recording stopped by itself after {MAX_RECORDING_S:g} s"
         if status != "ok" or not np.isfinite(st.y).all():
             self._diverged()
         self._publish()
@@ -277,7 +361,17 @@ class SimThread(threading.Thread):
             seen, lost = sensor.log.seen_px[-1], sensor.lost
         self._snapshot = Snapshot(self._seq, self._stepper.t, self._last_row, self.playing,
                                   self._status, self._message, self._stepper.cfg,
-                                  self._run_id, seen, lost, dict(self._companion_rows))
+                                  self._run_id, seen, lost, dict(self._companion_rows),
+                                  self._teach_status())
+
+    def _teach_status(self) -> TeachStatus | None:
+        if not self._teaching:
+            return None
+        st = self._stepper
+        nu, omega = (float(x) for x in st.controller.params[:2])
+        sink = st.frame_sink
+        seconds = st.t - self._recording_t0 if sink is not None else 0.0
+        return TeachStatus(nu, omega, sink is not None, seconds, len(sink or ()))
 
 
 def world_distance(row: np.ndarray) -> float:

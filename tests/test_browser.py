@@ -104,3 +104,17 @@ def test_browser_drives_the_running_app(demo, page):
     ARTIFACTS.mkdir(exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / "browser.png"))
     assert time.perf_counter() - t_start < 90
+
+    # teach: the keyboard drives the robot through viser's hotkeys (W faster, D right)
+    page.get_by_text("teach and repeat", exact=True).first.click()
+    page.get_by_role("checkbox", name="teach mode (drive by hand)").check()
+    assert wait_for(lambda: demo.sim.snapshot.teach is not None, timeout=15)
+    page.mouse.click(700, 450)  # the 3D view has the focus, as when a user looks at it
+    page.keyboard.press("w")
+    page.keyboard.press("w")
+    page.keyboard.press("d")
+    assert wait_for(lambda: demo.sim.snapshot.teach.nu == pytest.approx(0.1), timeout=15)
+    assert wait_for(lambda: demo.sim.snapshot.teach.omega == pytest.approx(-0.25), timeout=15)
+    page.get_by_role("button", name="■X").click()
+    assert wait_for(lambda: demo.sim.snapshot.teach.nu == 0.0, timeout=15)
+    page.screenshot(path=str(ARTIFACTS / "browser_teach.png"))

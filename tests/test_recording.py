@@ -113,3 +113,36 @@ def test_exported_config_round_trips_and_video(tmp_path):
     cap = cv2.VideoCapture(str(out / "camera.mp4"))
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == pytest.approx(100, abs=2)
     assert int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 640
+
+
+def _frames(statuses, rate=30.0):
+    """Fake frame_sink entries (t, status, m1, m2, theta) with m1 = t."""
+    return [(k / rate, s, k / rate, 0.5, 0.1 * k) for k, s in enumerate(statuses)]
+
+
+def test_recording_from_frames_keeps_the_longest_stretch_in_view():
+    seen, lost = 1, 2  # loop.MEAS_MEASURED, loop.MEAS_LOST
+    frames = _frames([seen] * 10 + [lost] * 5 + [seen] * 20 + [lost] * 3)
+    rec, note = recording.recording_from_frames(frames)
+    assert len(rec.t) == 20 and rec.t[0] == 0.0
+    assert rec.m1[0] == pytest.approx(15 / 30.0)  # the second stretch, not a jump across
+    assert rec.theta[0] == pytest.approx(1.5)
+    assert "out of view in 8 of 38 frames" in note
+    rec, note = recording.recording_from_frames(_frames([seen] * 12))
+    assert len(rec.t) == 12 and note == ""
+
+
+def test_recording_from_frames_needs_enough_frames_in_a_row():
+    frames = _frames([1, 1, 1, 2] * 5)
+    with pytest.raises(ConfigError, match="at most 3 in a row"):
+        recording.recording_from_frames(frames)
+    with pytest.raises(ConfigError, match="in 0 frames"):
+        recording.recording_from_frames([])
+
+
+def test_parse_recording_names_its_source():
+    with pytest.raises(ConfigError, match=r"^uploaded x\.csv: header lacks theta"):
+        recording.parse_recording("t,m1,m2\n0,1,2\n", "uploaded x.csv")
+    rec = recording.Recording(*(np.arange(10.0) * f for f in (0.1, 0.01, 0.02, 0.03)))
+    back = recording.parse_recording(recording.recording_text(rec, "a note"))
+    assert np.allclose(back.theta, rec.theta) and np.allclose(back.t, rec.t)

@@ -175,3 +175,23 @@ def test_stepper_chunks_equal_one_run(figure8):
     last = rows[-1][-1]
     assert np.allclose(last[loop.COLUMNS.index("e1"):loop.COLUMNS.index("e3") + 1],
                        whole.e[-1], atol=1e-12)
+
+
+@pytest.mark.parametrize("vision", [False, True])
+def test_pendant_drives_the_exact_unicycle_arc_even_out_of_view(figure8, vision):
+    """Teach: the pendant's (v, omega) moves the robot along the closed-form arc of (4),
+    and vision only records; the camera losing the robot does not stop it."""
+    from visservo.controllers import PendantController
+    from visservo.recording import _arc
+
+    cfg = figure8.replace(sim={"control_rate": 30.0},
+                          vision={"measurement": "vision" if vision else "truth"})
+    st = simulate.Stepper(cfg, PendantController(0.3, 0.4))
+    st.frame_sink = []
+    st.advance(12.0)  # r = 0.75 m from (-1, 1): the robot leaves the view for a while
+    X, Y, th = _arc(cfg.robot.x, cfg.robot.y, cfg.robot.theta, 0.3, 0.4, st.t)
+    assert st.y[:3] == pytest.approx([X, Y, th], abs=1e-7)
+    if vision:
+        status = np.array([f[1] for f in st.frame_sink])
+        assert len(status) == 360 and (status == loop.MEAS_LOST).any()
+        assert (status == loop.MEAS_MEASURED).sum() > 30

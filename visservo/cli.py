@@ -89,6 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--host", default="127.0.0.1",
                        help="interface to bind (default 127.0.0.1, this machine only)")
     serve.add_argument("--port", type=int, default=8080, help="port (default 8080)")
+    serve.add_argument("--out", metavar="DIR",
+                       help="folder for recordings made in the browser (default: a new "
+                            "temporary folder, printed at start)")
     serve.add_argument("--headless", action="store_true",
                        help="run the app's loop without a browser and print frame statistics")
     serve.add_argument("--duration", type=str, metavar="S",

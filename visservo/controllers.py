@@ -128,6 +128,24 @@ def adaptive_lyapunov(e1: Any, e2: Any, e3: Any, theta_hat: Any, d: float, gamma
     return 0.5 * (e1 * e1 + e2 * e2 + e3 * e3) + d / (2 * gamma) * (1 / d - theta_hat) ** 2
 
 
+@dataclass(frozen=True)
+class PendantController:
+    """The operator's teach pendant (§2.2): a fixed (nu, omega), whatever is observed."""
+
+    nu: float = 0.0
+    omega: float = 0.0
+
+    law = staticmethod(K.pendant_law)
+    z0 = (0.0, 0.0)
+
+    @property
+    def params(self) -> np.ndarray:
+        return np.array([self.nu, self.omega])
+
+    def command(self, obs: np.ndarray, z: tuple[float, float]) -> tuple[float, float, float, float]:
+        return self.law(obs, z[0], z[1], self.params)
+
+
 def controller_from_config(c: ControllerConfig, cam: CameraConfig | None = None) -> Controller:
     """The law named by c.kind; kanayama needs the camera for its assumed calibration."""
     if c.kind == "paper":

@@ -265,10 +265,16 @@ def adaptive_law(obs: np.ndarray, z0: float, z1: float, prm: np.ndarray):
     return nu, omega, prm[ADA_GAMMA] * e1 * rho, 0.0
 
 
+@njit(cache=True)
+def pendant_law(obs: np.ndarray, z0: float, z1: float, prm: np.ndarray):
+    """Teach pendant (§2.2): the operator's (nu, omega) = prm[0], prm[1], open loop."""
+    return prm[0], prm[1], 0.0, 0.0
+
+
 # The compiled loop calls the built-in laws through one integer-dispatched kernel: a law
 # passed as a first-class function would break numba's on-disk cache (its index cannot
 # be saved again once it holds overloads for several laws).
-LAW_PAPER, LAW_KANAYAMA, LAW_ADAPTIVE = 0, 1, 2
+LAW_PAPER, LAW_KANAYAMA, LAW_ADAPTIVE, LAW_PENDANT = 0, 1, 2, 3
 
 
 @njit(cache=True, inline="always")
@@ -277,7 +283,10 @@ def builtin_law(kind: int, obs: np.ndarray, z0: float, z1: float, prm: np.ndarra
         return kanayama_law(obs, z0, z1, prm)
     if kind == LAW_ADAPTIVE:
         return adaptive_law(obs, z0, z1, prm)
+    if kind == LAW_PENDANT:
+        return pendant_law(obs, z0, z1, prm)
     return paper_law(obs, z0, z1, prm)
 
 
-LAW_CODES = {paper_law: LAW_PAPER, kanayama_law: LAW_KANAYAMA, adaptive_law: LAW_ADAPTIVE}
+LAW_CODES = {paper_law: LAW_PAPER, kanayama_law: LAW_KANAYAMA, adaptive_law: LAW_ADAPTIVE,
+             pendant_law: LAW_PENDANT}

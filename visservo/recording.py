@@ -45,49 +45,85 @@ def load_recording(path: str | Path) -> Recording:
     """Read and check a recording; a ConfigError names what is wrong."""
     p = Path(path)
     try:
-        lines = p.read_text(encoding="utf-8").splitlines()
+        text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError(f"recording {str(p)!r} does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"recording {str(p)!r} cannot be read: {exc}") from None
-    lines = [ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
+    return parse_recording(text, f"recording {p}")
+
+
+def parse_recording(text: str, source: str = "recording") -> Recording:
+    """Check and parse a recording's text; a ConfigError starting with source says why."""
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
-        raise ConfigError(f"recording {p}: empty (expected a header {','.join(COLUMNS)})")
+        raise ConfigError(f"{source}: empty (expected a header {','.join(COLUMNS)})")
     header = [h.strip() for h in lines[0].split(",")]
     missing = [c for c in COLUMNS if c not in header]
     if missing:
-        raise ConfigError(f"recording {p}: header lacks {', '.join(missing)} "
+        raise ConfigError(f"{source}: header lacks {', '.join(missing)} "
                           f"(expected columns {','.join(COLUMNS)})")
     idx = [header.index(c) for c in COLUMNS]
     rows = []
     for k, ln in enumerate(lines[1:], start=2):
         cells = ln.split(",")
         if len(cells) != len(header):
-            raise ConfigError(f"recording {p}: row {k} has {len(cells)} values, the header "
+            raise ConfigError(f"{source}: row {k} has {len(cells)} values, the header "
                               f"{len(header)} (truncated?)")
         try:
             vals = [float(cells[i]) for i in idx]
         except ValueError:
-            raise ConfigError(f"recording {p}: row {k} holds a non-number") from None
+            raise ConfigError(f"{source}: row {k} holds a non-number") from None
         if not all(math.isfinite(v) for v in vals):
-            raise ConfigError(f"recording {p}: row {k} holds NaN or inf")
+            raise ConfigError(f"{source}: row {k} holds NaN or inf")
         rows.append(vals)
     if len(rows) < MIN_ROWS:
-        raise ConfigError(f"recording {p}: {len(rows)} rows; at least {MIN_ROWS} are needed")
+        raise ConfigError(f"{source}: {len(rows)} rows; at least {MIN_ROWS} are needed")
     a = np.array(rows)
     if np.any(np.diff(a[:, 0]) <= 0):
         k = int(np.nonzero(np.diff(a[:, 0]) <= 0)[0][0]) + 3
-        raise ConfigError(f"recording {p}: time does not increase at row {k}")
+        raise ConfigError(f"{source}: time does not increase at row {k}")
     return Recording(a[:, 0] - a[0, 0], a[:, 1], a[:, 2], a[:, 3])
 
 
-def save_recording(path: str | Path, rec: Recording, note: str = "") -> None:
+def recording_text(rec: Recording, note: str = "") -> str:
+    """The recording in the file format above (what save_recording writes)."""
     head = "# visservo recording: t (s), m1, m2 (normalised image coordinates), theta (rad)\n"
     if note:
         head += f"# {note}\n"
     table = np.column_stack([rec.t, rec.m1, rec.m2, rec.theta])
     body = "\n".join(",".join(f"{v:.9g}" for v in row) for row in table)
-    Path(path).write_text(head + ",".join(COLUMNS) + "\n" + body + "\n", encoding="utf-8")
+    return head + ",".join(COLUMNS) + "\n" + body + "\n"
+
+
+def save_recording(path: str | Path, rec: Recording, note: str = "") -> None:
+    Path(path).write_text(recording_text(rec, note), encoding="utf-8")
+
+
+def recording_from_frames(frames: list[tuple[float, ...]], source: str = "teach"
+                          ) -> tuple[Recording, str]:
+    """A recording from a Stepper's frame_sink (t, status, m1, m2, theta), and a note.
+
+    A reference must not jump, so when the robot left the field of view the longest
+    stretch of consecutive frames that saw it is kept, and the note says what was dropped.
+    """
+    from visservo.loop import MEAS_MEASURED
+
+    seen = np.array([f[1] == MEAS_MEASURED for f in frames], dtype=bool)
+    # runs of consecutive seen frames: [start, stop) index pairs
+    edges = np.diff(np.concatenate([[0], seen.astype(np.int8), [0]]))
+    starts, stops = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+    if starts.size == 0 or (stops - starts).max() < MIN_ROWS:
+        raise ConfigError(f"{source}: the camera saw the robot in {int(seen.sum())} frames "
+                          f"(at most {int((stops - starts).max(initial=0))} in a row); at "
+                          f"least {MIN_ROWS} in a row are needed (drive it inside the view)")
+    k = int(np.argmax(stops - starts))
+    a = np.array(frames[starts[k]:stops[k]], dtype=float)
+    note = ""
+    if starts.size > 1 or not seen.all():
+        note = (f"the robot was out of view in {int((~seen).sum())} of {seen.size} frames: "
+                f"kept the longest stretch in view ({a[-1, 0] - a[0, 0]:.1f} s)")
+    return Recording(a[:, 0] - a[0, 0], a[:, 2], a[:, 3], a[:, 4]), note
 
 
 def reference_table(rec: Recording, cam: CameraConfig) -> tuple[float, ...]:

@@ -224,7 +224,7 @@ def write_video(res: SimResult, path: Path, fps: float = 25.0, speed: float = 1.
     m = np.stack([res["m1"], res["m2"]], axis=1)
     md = np.stack([res["md1"], res["md2"]], axis=1)
     trail = max(1, int(10.0 / max(res.config.sim.record_dt, 1e-3)))
-    for t in np.arange(0.0, res.t[-1], speed / fps):
+    for t in np.arange(res.t[0], res.t[-1], speed / fps):
         i = int(np.searchsorted(res.t, t))
         view = CameraView(robot=(m[i, 0], m[i, 1], res["x3"][i]),
                           ghost=(md[i, 0], md[i, 1], res["xd3"][i]),

@@ -134,6 +134,8 @@ class Stepper:
         self.y = initial_state(cfg, self.controller, self.reference)
         self.t = 0.0
         self._last_command = (0.0, 0.0)
+        # teach (§2.2): when a list, every camera frame's (t, status, m1, m2, theta) lands here
+        self.frame_sink: list[tuple[float, ...]] | None = None
 
     def configure(self, cfg: Config, controller: Controller | None = None) -> None:
         """Take new parameters; the state (pose, p, reference phase, t) carries on."""
@@ -196,9 +198,13 @@ class Stepper:
         chunks, status = [], "ok"
         v_col, w_col = loop.COLUMNS.index("v"), loop.COLUMNS.index("omega")
         for _ in range(n // self.hold_steps):
-            meas = self.sensor.measure(camera_at(self.cfg.camera, self.t), self.y[0], self.y[1], self.y[2],
-                                       self.t, self._last_command)
-            rows, status = self._run_steps(self.hold_steps, meas)
+            meas = self.sensor.measure(camera_at(self.cfg.camera, self.t), self.y[0],
+                                       self.y[1], self.y[2], self.t, self._last_command)
+            if self.frame_sink is not None:
+                self.frame_sink.append((self.t, *meas[:4]))
+            # the pendant is open loop: vision only records, and cannot stop it when lost
+            open_loop = self._law_kind == K.LAW_PENDANT
+            rows, status = self._run_steps(self.hold_steps, _TRUTH if open_loop else meas)
             if chunks and len(rows) and rows[0, 0] <= chunks[-1][-1, 0]:
                 rows = rows[1:]  # the period's first row repeats the last one
             if len(rows):
