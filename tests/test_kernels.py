@@ -88,3 +88,18 @@ def test_figure8_speed_range_matches_model():
     assert rows[:, 3].min() == pytest.approx(0.314, abs=0.01)
     assert rows[:, 3].max() == pytest.approx(0.666, abs=0.01)
     assert np.max(np.abs(rows[:, 4])) <= 1.0
+
+
+def test_numba_cache_folder_follows_the_compiled_sources(tmp_path):
+    """An edit of kernels.py must not reuse a cached loop that inlined the old kernels."""
+    import visservo
+
+    for name in visservo.COMPILED_SOURCES:
+        (tmp_path / name).write_text("x = 1\n")
+    first = visservo.numba_cache_dir(tmp_path)
+    assert first == visservo.numba_cache_dir(tmp_path)
+    (tmp_path / "kernels.py").write_text("x = 2\n")
+    assert visservo.numba_cache_dir(tmp_path) != first
+    import numba
+
+    assert numba.config.CACHE_DIR == str(visservo.numba_cache_dir())  # in force here
