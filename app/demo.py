@@ -330,6 +330,7 @@ class Demo:
                     self.gui.teach.value = False
                 finally:
                     self._syncing = False
+                self._set_pendant(0.0, 0.0)
                 self.sim.set_teach(False)
             self.sim.restart(new)
             self.sim.play()

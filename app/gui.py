@@ -21,8 +21,8 @@ CONTROL_RATES = {"continuous": 0.0, "30 Hz": 30.0, "60 Hz": 60.0, "120 Hz": 120.
 SPEEDS = {"×0.25": 0.25, "×0.5": 0.5, "×1": 1.0, "×2": 2.0, "×4": 4.0, "×8": 8.0}
 BLANK_IMAGE = np.zeros((480, 640, 3), np.uint8)
 # the teach pendant: button -> (hotkey, what it does); steps in app.demo.PENDANT_STEP
-PENDANT = {"◀A": ("A", "left"), "▲W": ("W", "faster"), "■X": ("X", "stop"),
-           "▼S": ("S", "slower"), "▶D": ("D", "right")}
+PENDANT = {"◀": ("A", "left"), "▲": ("W", "faster"), "■": ("X", "stop"),
+           "▼": ("S", "slower"), "▶": ("D", "right")}
 DRIVE_V_MAX, DRIVE_OMEGA_MAX = 0.5, 2.0
 TEACH_NOTE = (
     "The paper's §2.2: an operator drives the robot while the fixed camera records. Switch "
@@ -252,7 +252,8 @@ def _teach_folder(gui) -> dict:
         h = {"teach": gui.add_checkbox("teach mode (drive by hand)", False,
                                        hint="the pendant drives the robot from where it is; "
                                             "off: the law tracks again from t = 0")}
-        h["pendant"] = gui.add_button_group("pendant", tuple(PENDANT))
+        h["pendant"] = gui.add_button_group(
+            "pendant", tuple(PENDANT), hint="keys: A left, W faster, X stop, S slower, D right")
         h["drive_v"] = gui.add_slider("pendant v (m/s)", -DRIVE_V_MAX, DRIVE_V_MAX, 0.01, 0.0)
         h["drive_omega"] = gui.add_slider("pendant ω (rad/s)", -DRIVE_OMEGA_MAX,
                                           DRIVE_OMEGA_MAX, 0.05, 0.0)

@@ -78,6 +78,7 @@ def test_drive_record_and_repeat(demo, tmp_path):
     assert wait_for(lambda: demo.sim.snapshot.teach is None and
                     demo.sim.snapshot.cfg.reference.kind == "recorded", 5)
     assert "Assumption 1 holds" in demo.message and not g.teach.value
+    assert (g.drive_v.value, g.drive_omega.value) == (0.0, 0.0)
     _sim_seconds(demo, 18.0)
     h = demo.sim.history()
     dist = np.hypot(h[:, COL["X"]] - h[:, COL["Xd"]], h[:, COL["Y"]] - h[:, COL["Yd"]])

@@ -115,6 +115,6 @@ def test_browser_drives_the_running_app(demo, page):
     page.keyboard.press("d")
     assert wait_for(lambda: demo.sim.snapshot.teach.nu == pytest.approx(0.1), timeout=15)
     assert wait_for(lambda: demo.sim.snapshot.teach.omega == pytest.approx(-0.25), timeout=15)
-    page.get_by_role("button", name="■X").click()
+    page.get_by_role("button", name="■").click()
     assert wait_for(lambda: demo.sim.snapshot.teach.nu == 0.0, timeout=15)
     page.screenshot(path=str(ARTIFACTS / "browser_teach.png"))
