@@ -155,6 +155,9 @@ class Demo:
         self.out_dir = Path(out_dir) if out_dir else Path(tempfile.mkdtemp(prefix="visservo-"))
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.recording: tuple[rec_io.Recording, Path] | None = None  # the last one, for repeat
+        # one heavy export at a time: pyplot is not thread-safe, and 30 browsers asking
+        # for a video at once must not starve the simulation
+        self._export_lock = threading.Lock()
         self._lock = threading.RLock()
         self._syncing = False
         self._message, self._message_until = "", 0.0
@@ -443,10 +446,16 @@ class Demo:
         if res is None:
             self.say("nothing to export yet")
             return
-        self.say("rendering the camera video…")
-        with tempfile.TemporaryDirectory(prefix="visservo-video-") as tmp:
-            path = report.write_video(res, Path(tmp) / "camera.mp4")
-            self._send(event, "visservo_camera.mp4", path.read_bytes())
+        if not self._export_lock.acquire(blocking=False):
+            self.say("another video or figure export is being made: try again in a moment")
+            return
+        try:
+            self.say("rendering the camera video…")
+            with tempfile.TemporaryDirectory(prefix="visservo-video-") as tmp:
+                path = report.write_video(res, Path(tmp) / "camera.mp4")
+                self._send(event, "visservo_camera.mp4", path.read_bytes())
+        finally:
+            self._export_lock.release()
 
     @_guarded
     def _download_figures(self, event) -> None:
@@ -454,12 +463,18 @@ class Demo:
         if res is None:
             self.say("nothing to export yet")
             return
-        buf = io.BytesIO()
-        with tempfile.TemporaryDirectory(prefix="visservo-figures-") as tmp, \
-                zipfile.ZipFile(buf, "w") as zf:
-            for path in report.write_figures(res, Path(tmp)):
-                zf.write(path, path.name)
-        self._send(event, "visservo_figures.zip", buf.getvalue())
+        if not self._export_lock.acquire(blocking=False):
+            self.say("another video or figure export is being made: try again in a moment")
+            return
+        try:
+            buf = io.BytesIO()
+            with tempfile.TemporaryDirectory(prefix="visservo-figures-") as tmp, \
+                    zipfile.ZipFile(buf, "w") as zf:
+                for path in report.write_figures(res, Path(tmp)):
+                    zf.write(path, path.name)
+            self._send(event, "visservo_figures.zip", buf.getvalue())
+        finally:
+            self._export_lock.release()
 
     def _send(self, event, name: str, content: bytes) -> None:
         if event is None or event.client is None:

@@ -170,3 +170,20 @@ def test_teaching_goes_on_through_a_reset_with_the_pendant_in_force(demo):
     snap = demo.sim.snapshot
     assert snap.teach is not None and (snap.teach.nu, snap.teach.omega) == (0.2, 0.5)
     assert snap.cfg.vision.measurement == "vision" and demo.cfg.vision.measurement == "truth"
+
+
+def test_heavy_exports_run_one_at_a_time(demo):
+    import threading
+
+    assert wait_for(lambda: len(demo.sim.history()) > 100, 10)
+    clients = [_Client() for _ in range(4)]
+    threads = [threading.Thread(target=demo._download_figures,
+                                args=(SimpleNamespace(client=c),)) for c in clients]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(60)
+    done = [c for c in clients if c.files]
+    assert 1 <= len(done) < 4  # the others were told to try again, nothing crashed
+    demo._download_figures(SimpleNamespace(client=clients[0]))
+    assert "visservo_figures.zip" in clients[0].files
