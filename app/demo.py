@@ -9,6 +9,7 @@ well under 0.5 MB/s. Every browser sees the same run because GUI handles are glo
 from __future__ import annotations
 
 import functools
+import gc
 import io
 import json
 import logging
@@ -28,7 +29,7 @@ import cv2
 import numpy as np
 import viser
 
-from app import guard
+from app import guard, memory
 from app import scene as sc
 from app.gainmap import GainMap
 from app.gui import (
@@ -68,6 +69,7 @@ STEP_S = 0.05
 MESSAGE_SECONDS = 15.0  # how long a rejection message stays in the status line
 PENDANT_STEP = {"faster": (0.05, 0.0), "slower": (-0.05, 0.0), "left": (0.0, 0.25),
                 "right": (0.0, -0.25)}  # per key press (a held key repeats)
+GC_PERIOD_S = 10.0  # full collections free dead connections before they pile up (issue 7)
 MAX_UPLOAD_BYTES = 4 << 20  # a 10-minute recording at 30 Hz is about 0.7 MB
 
 
@@ -181,10 +183,17 @@ class Demo:
     def port(self) -> int:
         return self.server.get_port()
 
-    def start(self) -> None:
+    def start(self, freeze_gc: bool = False) -> None:
+        """Start the simulation, the publisher and the collector of dead connections.
+
+        freeze_gc (what `visservo serve` does): gc.freeze() what exists now, so each
+        periodic full collection only walks what came later (ms instead of ~60 ms)."""
         self.stats = Stats()
         self.sim.start()
         self._publisher.start()
+        self._frozen = freeze_gc
+        self._collector = memory.start_collector(self._stop, GC_PERIOD_S, trim=True,
+                                                 freeze=freeze_gc)
 
     def stop(self) -> None:
         self._stop.set()
@@ -192,6 +201,11 @@ class Demo:
             self._publisher.join(1.0)
         self.sim.stop(1.0)
         self.server.stop()
+        collector = getattr(self, "_collector", None)
+        if collector is not None:
+            collector.join(1.0)
+            if self._frozen:
+                gc.unfreeze()
 
     # -- GUI -> simulation --------------------------------------------------------------
     def _wire(self) -> None:

@@ -53,15 +53,22 @@ def collect_once(trim: Callable[[], None] | None = None) -> float:
 
 
 def start_collector(stop_event: threading.Event, period_s: float = 10.0,
-                    trim: bool = True) -> threading.Thread:
+                    trim: bool = True, freeze: bool = True) -> threading.Thread:
     """Start a daemon thread running a full ``gc.collect()`` every ``period_s`` seconds
     (then ``malloc_trim(0)`` if ``trim`` and glibc is present) until ``stop_event`` is set.
 
-    A full collection of the app's heap takes a few ms with the GIL held; 10 s keeps the
-    garbage of at most ~10 s of client churn alive."""
+    With ``freeze`` it first collects and then ``gc.freeze()``s everything alive, so
+    call it once the app's long-lived state is built and before clients connect: a full
+    collection of the app's ~170k objects holds the GIL ~60 ms (two scene frames), one
+    of only the objects made since the freeze well under 5 ms. Frozen objects are never
+    collected, so anything built before the call should live for the whole process.
+    10 s keeps the garbage of at most ~10 s of client churn alive."""
     if period_s <= 0:
         raise ValueError(f"period_s must be > 0, got {period_s}")
     trimmer = _malloc_trim() if trim else None
+    if freeze:
+        gc.collect()
+        gc.freeze()
 
     def run() -> None:
         while not stop_event.wait(period_s):

@@ -61,7 +61,7 @@ def serve_main(args: argparse.Namespace) -> int:
     previous = {sig: signal.signal(sig, lambda *_: stop.set())
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        demo.start()
+        demo.start(freeze_gc=True)
         print(f"visservo: serving on http://{args.host}:{demo.port}"
               + (f" (headless for {duration:g} s)" if duration else " - Ctrl-C to stop"),
               flush=True)

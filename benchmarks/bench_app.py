@@ -58,7 +58,7 @@ def run_server(port: int, seconds: float) -> None:
     demo = Demo(config.load("figure8"), port=port)
     connected = threading.Event()
     demo.server.on_client_connect(lambda _c: connected.set())
-    demo.start()
+    demo.start(freeze_gc=True)  # as visservo serve does
     print("READY", demo.port, flush=True)
     if not connected.wait(60):
         print(json.dumps({"error": "no browser connected"}), flush=True)

@@ -44,7 +44,7 @@ def main() -> int:
     from visservo import config
 
     demo = Demo(config.load("figure8"), port=0)
-    demo.start()
+    demo.start(freeze_gc=True)  # as visservo serve does
     try:
         time.sleep(2.0)
         churn = phase(demo, a.clients, a.seconds / 2, stalled=False)

@@ -44,7 +44,7 @@ def main() -> int:
     warm = max(15.0, min(120.0, seconds / 5))
     start = probe()
     demo = Demo(config.load("figure8"), port=0)
-    demo.start()
+    demo.start(freeze_gc=True)  # as visservo serve does
     demo.gui.speed.value = a.speed
     cmd = [sys.executable, str(ROOT / "tests" / "raw_client.py"), str(demo.port),
            "--clients", str(a.clients), "--seconds", str(seconds), "--stalled"]

@@ -25,13 +25,13 @@ def wait_for(cond: Callable[[], object], timeout: float = 10.0, every: float = 0
 
 
 @contextlib.contextmanager
-def running_demo() -> Iterator:
+def running_demo(freeze_gc: bool = False) -> Iterator:
     """The app (figure8) on a free port without a browser; stopped afterwards."""
     from app.demo import Demo
     from visservo import config
 
     d = Demo(config.load("figure8"), port=free_port())
-    d.start()
+    d.start(freeze_gc=freeze_gc)
     try:
         yield d
     finally:

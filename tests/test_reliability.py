@@ -15,6 +15,7 @@ import math
 import os
 import signal
 import socket
+import statistics
 import subprocess
 import sys
 import threading
@@ -107,31 +108,34 @@ def _object_counts() -> collections.Counter:
     return collections.Counter(type(o).__name__ for o in gc.get_objects())
 
 
-def test_soak_60_s_no_object_thread_or_fd_growth_and_bounded_buffers():
-    """A 60 s soak (the 30-minute one is benchmarks/soak.py): 8 churning clients and a
-    stalled one at x8. Python objects, threads and descriptors stay flat and every buffer
-    stays at its cap. Process RSS is printed, not asserted: it grows by about 0.2 MB/s
-    while clients churn, and a bare viser server without this app grows the same way
-    (a note in the README); benchmarks/soak.py measures it."""
+def test_soak_2_min_flat_memory_no_thread_or_fd_growth_and_bounded_buffers():
+    """A 2-minute soak (the 30-minute one is benchmarks/soak.py): 8 churning clients and a
+    stalled one at x8, the app started as `visservo serve` starts it. After a 20 s
+    warm-up, RSS grows by at most 5 MB; Python objects, threads and descriptors stay
+    flat and every buffer stays at its cap."""
     from app.demo import PLOT_POINTS, TRAIL_POINTS
     from app.sim_thread import HISTORY_ROWS
 
-    with running_demo() as d:
+    with running_demo(freeze_gc=True) as d:
         d.gui.speed.value = "×8"  # fill the 60 s history ring in under 8 s
-        proc = _churn(d.port, 8, 58.0, stalled=True)
-        time.sleep(15.0)  # warm-up: ring full, clients churning, caches filled
+        proc = _churn(d.port, 8, 118.0, stalled=True)
+        time.sleep(20.0)  # warm-up: ring full, clients churning, caches filled
         objs0 = _object_counts()
-        rss0, (threads0, fds0) = _rss_mb(), _threads_fds()
-        peak_threads = threads0
-        for _ in range(43):
+        threads0, fds0 = _threads_fds()
+        peak_threads, rss = threads0, []
+        for _ in range(98):
             time.sleep(1.0)
             peak_threads = max(peak_threads, _threads_fds()[0])
+            rss.append(_rss_mb())
         out, err = proc.communicate(timeout=30)
         assert proc.returncode == 0, err[-2000:]
         time.sleep(1.0)
         objs1 = _object_counts()
-        rss1, (threads1, fds1) = _rss_mb(), _threads_fds()
-        print(f"soak: RSS {rss0:.1f} -> {rss1:.1f} MB")
+        threads1, fds1 = _threads_fds()
+        # medians of the first and last 10 s: a single sample can catch a transient
+        rss0, rss1 = statistics.median(rss[:10]), statistics.median(rss[-10:])
+        print(f"soak: RSS {rss0:.1f} -> {rss1:.1f} MB (max {max(rss):.1f})")
+        assert rss1 - rss0 <= 5.0, rss[::10]
         grown = {k: objs1[k] - objs0[k] for k in objs1 if objs1[k] - objs0[k] > 200}
         assert not grown, grown
         assert threads1 <= threads0 and peak_threads <= threads0 + 2, (threads0, peak_threads,
