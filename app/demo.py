@@ -46,7 +46,7 @@ from app.gui import (
 from app.sim_thread import COL, SimThread, world_distance
 from visservo import config, report
 from visservo import recording as rec_io
-from visservo.camera import world_to_image
+from visservo.camera import camera_at, world_to_image
 from visservo.config import Config, ConfigError
 from visservo.controllers import lyapunov
 from visservo.loop import COLUMNS
@@ -624,6 +624,7 @@ class Demo:
             ref = reference_from_config(cfg.reference, cfg.camera)
             lap = lap_time(ref)
             xy = path_points(ref, lap if math.isfinite(lap) else 20.0, 300)
+            self._drawn["path_xy"] = xy
             self._drawn["path_m"] = np.stack(world_to_image(cfg.camera, xy[:, 0], xy[:, 1]), 1)
 
     def _publish_poses(self, snap) -> None:
@@ -637,6 +638,8 @@ class Demo:
                              [row[COL["Xd"]], row[COL["Yd"]], 0.08]]], np.float32)
             if np.isfinite(seg).all():
                 self.scene.error_line.points = seg
+            if snap.cfg.camera.d_amplitude:  # the camera moves up and down
+                sc.move_camera(self.scene, camera_at(snap.cfg.camera, snap.t))
             for law, brow in (self.sim.snapshot.companions or {}).items():
                 sc.set_pose(self.scene.baselines[law], brow[COL["X"]], brow[COL["Y"]],
                             brow[COL["theta"]])
@@ -649,13 +652,17 @@ class Demo:
         return tail[:: max(1, math.ceil(len(tail) / TRAIL_POINTS))]
 
     def _camera_image(self, snap) -> np.ndarray:
-        row, cam = snap.row, snap.cfg.camera
+        row, cam = snap.row, camera_at(snap.cfg.camera, snap.t)  # d(t): the camera moves
+        path_m = self._drawn["path_m"]
+        if cam.d_amplitude:
+            xy = self._drawn["path_xy"]
+            path_m = np.stack(world_to_image(cam, xy[:, 0], xy[:, 1]), 1)
         tr = self._trail_rows()
         view = CameraView(
             robot=(row[COL["m1"]], row[COL["m2"]], row[COL["x3"]]),
             ghost=(row[COL["md1"]], row[COL["md2"]], row[COL["xd3"]]),
             robot_trail=tr[:, [COL["m1"], COL["m2"]]], ghost_trail=tr[:, [COL["md1"], COL["md2"]]],
-            path=self._drawn["path_m"], t=snap.t, e_norm=_e_norm(row),
+            path=path_m, t=snap.t, e_norm=_e_norm(row),
             detected_px=snap.seen_px, lost=snap.lost)
         if snap.teach is not None:  # no reference while teaching
             view = replace(view, ghost=None, ghost_trail=view.ghost_trail[:0])

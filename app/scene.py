@@ -30,6 +30,8 @@ class SceneHandles:
     error_line: viser.LineSegmentsHandle
     frustum: viser.CameraFrustumHandle | None = None
     baselines: dict | None = None  # law -> robot frame, shown while comparing
+    optical_axis: viser.LineSegmentsHandle | None = None
+    footprint: viser.LineSegmentsHandle | None = None
 
 
 BASELINE_COLOURS = {"kanayama": (214, 40, 40), "adaptive": (47, 158, 68)}
@@ -115,10 +117,21 @@ def update_camera(server: viser.ViserServer, handles: SceneHandles, cam: CameraC
         "/camera", fov=vfov, aspect=cam.width / cam.height, scale=0.5, color=(30, 30, 30),
         image=image, format="jpeg", jpeg_quality=60, wxyz=wxyz, position=pos)
     axis = np.array([[pos, [cam.px, cam.py, 0.0]]], np.float32)
-    scene.add_line_segments("/optical_axis", axis, (230, 180, 0), thickness=2.0,
-                            thickness_units="screen")
-    scene.add_line_segments("/footprint", _closed_segments(floor_footprint(cam)), (230, 180, 0),
-                            thickness=2.0, thickness_units="screen")
+    handles.optical_axis = scene.add_line_segments(
+        "/optical_axis", axis, (230, 180, 0), thickness=2.0, thickness_units="screen")
+    handles.footprint = scene.add_line_segments(
+        "/footprint", _closed_segments(floor_footprint(cam)), (230, 180, 0), thickness=2.0,
+        thickness_units="screen")
+
+
+def move_camera(handles: SceneHandles, cam: CameraConfig) -> None:
+    """Follow d(t): the frustum at H = 1/d(t), its axis and its (growing) footprint."""
+    if handles.frustum is None or handles.optical_axis is None:
+        return
+    _, pos = camera_pose(cam)
+    handles.frustum.position = pos
+    handles.optical_axis.points = np.array([[pos, [cam.px, cam.py, 0.0]]], np.float32)
+    handles.footprint.points = _closed_segments(floor_footprint(cam))
 
 
 def set_pose(frame: viser.FrameHandle, X: float, Y: float, theta: float) -> None:

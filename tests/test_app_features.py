@@ -155,3 +155,19 @@ def test_baselines_run_beside_the_paper_law_and_are_plotted(demo):
     assert abs(rows["kanayama"][1] - demo.sim.snapshot.row[1]) > 1e-6
     demo.gui.compare.value = False
     assert wait_for(lambda: not demo.sim.snapshot.companions, timeout=5)
+
+
+def test_the_3d_camera_follows_d_of_t(demo):
+    demo.gui.d_amplitude.value = 0.3
+    demo.gui.d_period.value = 4.0
+    assert wait_for(lambda: demo.sim.config.camera.d_amplitude == 0.3, timeout=5)
+    assert wait_for(lambda: demo.scene.frustum is not None, timeout=5)
+    d = demo.cfg.camera.d
+    heights = set()
+    for _ in range(20):
+        heights.add(round(float(demo.scene.frustum.position[2]), 3))
+        wait_for(lambda: False, timeout=0.15)
+    assert len(heights) > 5  # it moves...
+    lo, hi = 1 / (d * 1.3), 1 / (d * 0.7)
+    assert all(lo - 1e-3 <= h <= hi + 1e-3 for h in heights)  # ...between 1/d(1 ± a)
+    assert max(heights) - min(heights) > 0.3 * (hi - lo)
