@@ -62,7 +62,8 @@ def serve_main(args: argparse.Namespace) -> int:
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         demo.start(freeze_gc=True)
-        print(f"visservo: serving on http://{args.host}:{demo.port}"
+        host = f"[{args.host}]" if ":" in args.host else args.host  # an IPv6 address
+        print(f"visservo: serving on http://{host}:{demo.port}"
               + (f" (headless for {duration:g} s)" if duration else " - Ctrl-C to stop"),
               flush=True)
         print(f"visservo: recordings made in the browser are saved in {demo.out_dir}",

@@ -142,3 +142,29 @@ def test_cli_headless_prints_stats_and_stops_on_sigterm():
         assert "stopped" in proc.stdout.read()
     finally:
         proc.kill()
+
+
+def test_serve_prints_an_ipv6_url_with_brackets_and_where_recordings_go(tmp_path):
+    import socket
+
+    try:
+        socket.socket(socket.AF_INET6).bind(("::1", 0))
+    except OSError:
+        pytest.skip("no IPv6 loopback here")
+    out = tmp_path / "recordings"
+    r = subprocess.run([sys.executable, "-m", "visservo.cli", "serve", "--host", "::1",
+                        "--port", str(free_port()), "--headless", "--duration", "0.5",
+                        "--out", str(out)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "serving on http://[::1]:" in r.stdout
+    assert f"saved in {out}" in r.stdout and out.is_dir()
+
+
+def test_serve_out_must_be_a_folder(tmp_path):
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    r = subprocess.run([sys.executable, "-m", "visservo.cli", "serve", "--headless",
+                        "--duration", "0.5", "--port", str(free_port()), "--out", str(f)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "not a folder" in r.stderr
