@@ -208,6 +208,28 @@ def test_out_of_range_values_are_clamped_or_rejected_by_the_config_checks(demo):
     asyncio.run(go())
 
 
+def test_raw_client_cannot_drive_the_pendant_out_of_range_or_off_its_buttons(demo):
+    g = demo.gui
+    g.teach.value = True
+
+    async def go():
+        async with RawClient(demo.port) as c:
+            assert await until(lambda: len(demo.server.get_clients()) == 1)
+            for v in CHOICE_ATTACKS:  # not one of the pendant's buttons
+                await c.set(_uuid(g.pendant), v)
+            await c.set(_uuid(g.teach), "yes")  # a checkbox takes booleans only
+            await c.set(_uuid(g.drive_v), 1e300)  # clamped to the slider's max
+            assert await until(lambda: demo.sim.snapshot.teach is not None
+                               and demo.sim.snapshot.teach.nu == g.drive_v.max)
+            await c.set(_uuid(g.drive_omega), math.nan)
+            await c.set(_uuid(g.pendant), "■")  # a real button: stop
+            assert await until(lambda: demo.sim.snapshot.teach.nu == 0.0)
+
+    asyncio.run(go())
+    assert g.teach.value is True and g.drive_omega.value == 0.0
+    assert demo.sim.snapshot.status == "ok"
+
+
 def test_a_client_that_never_said_hello_cannot_change_a_control(demo):
     import websockets
     from raw_client import SUBPROTOCOL
