@@ -665,7 +665,10 @@ class Demo:
             path=path_m, t=snap.t, e_norm=_e_norm(row),
             detected_px=snap.seen_px, lost=snap.lost)
         if snap.teach is not None:  # no reference while teaching
-            view = replace(view, ghost=None, ghost_trail=view.ghost_trail[:0])
+            label = (f"REC {snap.teach.seconds:5.1f} s" if snap.teach.recording else
+                     "TEACH (pendant)")
+            view = replace(view, ghost=None, ghost_trail=view.ghost_trail[:0],
+                           teach_label=label)
         t0 = time.perf_counter()
         img = render_camera_view(cam, view, background(cam, view.path))
         self.stats.render_ms.append(1e3 * (time.perf_counter() - t0))

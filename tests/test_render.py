@@ -102,3 +102,19 @@ def test_a_very_high_camera_draws_a_coarse_grid():
     span = float(np.max(fp.max(axis=0) - fp.min(axis=0)))
     assert span / grid_step(span) <= MAX_GRID_LINES
     assert floor_frame(far).shape == (480, 640, 3)
+
+
+def test_teach_label_is_drawn_top_right_with_a_red_dot_when_recording():
+    from visservo.config import CameraConfig
+    from visservo.render import CameraView, render_camera_view
+
+    cam = CameraConfig()
+    plain = render_camera_view(cam, CameraView(robot=(0.1, 0.1, 0.0)))
+    teach = render_camera_view(cam, CameraView(robot=(0.1, 0.1, 0.0), teach_label="TEACH"))
+    rec = render_camera_view(cam, CameraView(robot=(0.1, 0.1, 0.0), teach_label="REC 1.0 s"))
+    corner = (slice(0, 26), slice(cam.width - 170, cam.width))
+    assert (plain[corner] != teach[corner]).any()
+    assert (plain[:, : cam.width - 170] == teach[:, : cam.width - 170]).all()
+    dot = rec[13, cam.width - 156]
+    assert dot[0] > 200 and dot[2] < 120  # red
+    assert not (teach[13, cam.width - 156][0] > 200)

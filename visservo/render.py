@@ -57,6 +57,8 @@ class CameraView:
     # vision: the centroid the controller used (pixels), and whether the robot was lost
     detected_px: tuple[float, float] | None = None
     lost: bool = False
+    # teach: "TEACH" while the pendant drives, "REC 12.3 s" while the camera records
+    teach_label: str = ""
 
 
 def _px(cam: CameraConfig, m: np.ndarray) -> np.ndarray:
@@ -183,7 +185,18 @@ def render_camera_view(cam: CameraConfig, view: CameraView,
     _draw_robot(img, cam, view.robot, radius, ghost=False)
     _draw_vision(img, cam, view)
     _draw_hud(img, view.t, view.e_norm)
+    if view.teach_label:
+        _draw_teach(img, cam, view.teach_label)
     return img
+
+
+def _draw_teach(img: np.ndarray, cam: CameraConfig, label: str) -> None:
+    """Top right: a red dot and the label while recording, the label alone while teaching."""
+    x0 = cam.width - 170
+    cv2.rectangle(img, (x0, 0), (cam.width, 26), (20, 22, 28), -1)
+    if label.startswith("REC"):
+        cv2.circle(img, (x0 + 14, 13), 7, LOST, -1, cv2.LINE_AA)
+    cv2.putText(img, label, (x0 + 28, 18), _FONT, 0.5, TEXT, 1, cv2.LINE_AA)
 
 
 DETECTED = (0, 230, 255)
