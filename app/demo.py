@@ -456,23 +456,24 @@ class Demo:
 
     @_guarded
     def _download_video(self, event) -> None:
-        res = self.history_result()
-        if res is None:
-            self.say("nothing to export yet")
-            return
-        if not self._export_lock.acquire(blocking=False):
-            self.say("another video or figure export is being made: try again in a moment")
-            return
-        try:
-            self.say("rendering the camera video…")
-            with tempfile.TemporaryDirectory(prefix="visservo-video-") as tmp:
-                path = report.write_video(res, Path(tmp) / "camera.mp4")
-                self._send(event, "visservo_camera.mp4", path.read_bytes())
-        finally:
-            self._export_lock.release()
+        self._heavy_export(event, "visservo_camera.mp4", "rendering the camera video…",
+                           lambda res, tmp: report.write_video(res, tmp / "camera.mp4")
+                           .read_bytes())
 
     @_guarded
     def _download_figures(self, event) -> None:
+        def figures_zip(res: SimResult, tmp: Path) -> bytes:
+            buf = io.BytesIO()
+            with zipfile.ZipFile(buf, "w") as zf:
+                for path in report.write_figures(res, tmp):
+                    zf.write(path, path.name)
+            return buf.getvalue()
+
+        self._heavy_export(event, "visservo_figures.zip", "", figures_zip)
+
+    def _heavy_export(self, event, name: str, note: str,
+                      make: Callable[[SimResult, Path], bytes]) -> None:
+        """make(the last 60 s, a scratch folder) -> the file's bytes, one export at a time."""
         res = self.history_result()
         if res is None:
             self.say("nothing to export yet")
@@ -481,12 +482,10 @@ class Demo:
             self.say("another video or figure export is being made: try again in a moment")
             return
         try:
-            buf = io.BytesIO()
-            with tempfile.TemporaryDirectory(prefix="visservo-figures-") as tmp, \
-                    zipfile.ZipFile(buf, "w") as zf:
-                for path in report.write_figures(res, Path(tmp)):
-                    zf.write(path, path.name)
-            self._send(event, "visservo_figures.zip", buf.getvalue())
+            if note:
+                self.say(note)
+            with tempfile.TemporaryDirectory(prefix="visservo-export-") as tmp:
+                self._send(event, name, make(res, Path(tmp)))
         finally:
             self._export_lock.release()
 

@@ -24,6 +24,16 @@ def wait_for(cond: Callable[[], object], timeout: float = 10.0, every: float = 0
     return bool(cond())
 
 
+class DownloadClient:
+    """Stands in for a viser client: keeps what send_file_download sends, by name."""
+
+    def __init__(self) -> None:
+        self.files: dict[str, bytes] = {}
+
+    def send_file_download(self, name: str, content: bytes, **_) -> None:
+        self.files[name] = content
+
+
 @contextlib.contextmanager
 def running_demo(freeze_gc: bool = False) -> Iterator:
     """The app (figure8) on a free port without a browser; stopped afterwards."""

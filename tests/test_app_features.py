@@ -6,7 +6,7 @@ import contextlib
 from types import SimpleNamespace
 
 import pytest
-from app_helpers import free_port, running_demo, wait_for
+from app_helpers import DownloadClient, free_port, running_demo, wait_for
 
 from visservo import config
 
@@ -74,16 +74,8 @@ def test_assumption_controls_reach_the_simulation(demo):
     assert "Assumption 2" in ASSUMPTIONS_NOTE and "θ0 **known**" in ASSUMPTIONS_NOTE
 
 
-class _Client:
-    def __init__(self):
-        self.files = {}
-
-    def send_file_download(self, name, content, **_):
-        self.files[name] = content
-
-
 def test_exports_download_to_the_browser_and_the_settings_round_trip(demo, tmp_path):
-    client = _Client()
+    client = DownloadClient()
     event = SimpleNamespace(client=client)
     demo.gui.k1.value = 4.2
     assert wait_for(lambda: demo.cfg.controller.k1 == 4.2, timeout=3)

@@ -6,7 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from app_helpers import free_port, wait_for
+from app_helpers import DownloadClient, free_port, wait_for
 from viser import UploadedFile
 
 from app.sim_thread import COL
@@ -25,14 +25,6 @@ def demo(tmp_path):
         yield d
     finally:
         d.stop()
-
-
-class _Client:
-    def __init__(self):
-        self.files = {}
-
-    def send_file_download(self, name, content, **_):
-        self.files[name] = content
 
 
 def _press(demo, button):
@@ -70,7 +62,7 @@ def test_drive_record_and_repeat(demo, tmp_path):
     assert np.sqrt(c + cx ** 2 + cy ** 2) == pytest.approx(0.2, abs=2e-3)
     assert demo.recording_vd_needed() == pytest.approx(0.15, abs=0.01)
 
-    client = _Client()
+    client = DownloadClient()
     demo._download_recording(SimpleNamespace(client=client))
     assert client.files[path.name].decode() == path.read_text()
 
@@ -146,7 +138,7 @@ def test_exports_summary_video_and_figures(demo):
     import zipfile
 
     assert wait_for(lambda: demo.sim.snapshot.t > 3.0, 10)
-    client = _Client()
+    client = DownloadClient()
     event = SimpleNamespace(client=client)
     demo._download_json(event)
     s = json.loads(client.files["visservo_summary.json"])
@@ -176,7 +168,7 @@ def test_heavy_exports_run_one_at_a_time(demo):
     import threading
 
     assert wait_for(lambda: len(demo.sim.history()) > 100, 10)
-    clients = [_Client() for _ in range(4)]
+    clients = [DownloadClient() for _ in range(4)]
     threads = [threading.Thread(target=demo._download_figures,
                                 args=(SimpleNamespace(client=c),)) for c in clients]
     for th in threads:

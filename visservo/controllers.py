@@ -30,8 +30,15 @@ class Controller(Protocol):
         ...
 
 
+class KernelLaw:
+    """command() for a controller whose law is a kernel law(obs, z0, z1, params)."""
+
+    def command(self, obs: np.ndarray, z: tuple[float, float]) -> tuple[float, float, float, float]:
+        return self.law(obs, z[0], z[1], self.params)
+
+
 @dataclass(frozen=True)
-class PaperController:
+class PaperController(KernelLaw):
     """The robust dynamic law (15) with s = sgn, sat(e1/eps) or tanh(e1/eps)."""
 
     k1: float
@@ -50,9 +57,6 @@ class PaperController:
     @property
     def z0(self) -> tuple[float, float]:
         return (self.p0, 0.0)
-
-    def command(self, obs: np.ndarray, z: tuple[float, float]) -> tuple[float, float, float, float]:
-        return self.law(obs, z[0], z[1], self.params)
 
     @classmethod
     def from_config(cls, c: ControllerConfig) -> PaperController:
@@ -74,7 +78,7 @@ def lyapunov_rate(e1: Any, p: Any, d: float, k1: float, k2: float, Vd: float,
 
 
 @dataclass(frozen=True)
-class KanayamaController:
+class KanayamaController(KernelLaw):
     """Kanayama et al. (1990): needs world poses, so it back-projects the image through an
     assumed calibration (d_hat, theta0_hat); the rest of the camera is taken as known."""
 
@@ -96,12 +100,9 @@ class KanayamaController:
         return np.array([self.kx, self.ky, self.ktheta, self.d_hat, self.theta0_hat,
                          self.px, self.py, self.oc1, self.oc2])
 
-    def command(self, obs: np.ndarray, z: tuple[float, float]) -> tuple[float, float, float, float]:
-        return self.law(obs, z[0], z[1], self.params)
-
 
 @dataclass(frozen=True)
-class AdaptiveController:
+class AdaptiveController(KernelLaw):
     """Adaptive depth compensation (model.md §6); z0 = theta_hat, its estimate of 1/d."""
 
     k1: float
@@ -119,9 +120,6 @@ class AdaptiveController:
     def z0(self) -> tuple[float, float]:
         return (self.theta_hat0, 0.0)
 
-    def command(self, obs: np.ndarray, z: tuple[float, float]) -> tuple[float, float, float, float]:
-        return self.law(obs, z[0], z[1], self.params)
-
 
 def adaptive_lyapunov(e1: Any, e2: Any, e3: Any, theta_hat: Any, d: float, gamma: float) -> Any:
     """V = |e|^2 / 2 + (d / 2 gamma)(1/d - theta_hat)^2; dV/dt = -d k1 e1^2 - k2 S^2 <= 0."""
@@ -129,7 +127,7 @@ def adaptive_lyapunov(e1: Any, e2: Any, e3: Any, theta_hat: Any, d: float, gamma
 
 
 @dataclass(frozen=True)
-class PendantController:
+class PendantController(KernelLaw):
     """The operator's teach pendant (§2.2): a fixed (nu, omega), whatever is observed."""
 
     nu: float = 0.0
@@ -141,9 +139,6 @@ class PendantController:
     @property
     def params(self) -> np.ndarray:
         return np.array([self.nu, self.omega])
-
-    def command(self, obs: np.ndarray, z: tuple[float, float]) -> tuple[float, float, float, float]:
-        return self.law(obs, z[0], z[1], self.params)
 
 
 def controller_from_config(c: ControllerConfig, cam: CameraConfig | None = None) -> Controller:
