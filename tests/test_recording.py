@@ -146,3 +146,16 @@ def test_parse_recording_names_its_source():
     rec = recording.Recording(*(np.arange(10.0) * f for f in (0.1, 0.01, 0.02, 0.03)))
     back = recording.parse_recording(recording.recording_text(rec, "a note"))
     assert np.allclose(back.theta, rec.theta) and np.allclose(back.t, rec.t)
+
+
+def test_headless_teach_out_of_view_keeps_the_longest_stretch(tmp_path, capsys):
+    """Straight out of the view and back: the recording does not jump across the gap."""
+    out = tmp_path / "r.csv"
+    code = cli.main(["teach", "--drive", "0.5,0,6;0,3.14159,1;0.5,0,6", "--set", "robot.x=0",
+                     "--set", "robot.y=0", "--set", "sim.control_rate=30", "--out", str(out)])
+    assert code == 0
+    said = capsys.readouterr().out
+    assert "kept the longest stretch in view" in said
+    rec = recording.load_recording(out)
+    step = np.hypot(np.diff(rec.m1), np.diff(rec.m2))
+    assert step.max() < 5 * np.median(step)  # no jump

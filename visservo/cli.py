@@ -117,10 +117,11 @@ def cmd_teach(args: argparse.Namespace) -> int:
 
     segments = parse_drive(args.drive)
     cfg = config.load(args.preset, args.config, _overrides(args))
-    rec = teach(cfg, segments)
+    rec, dropped = teach(cfg, segments)
     note = f"camera d={cfg.camera.d:g} theta0={cfg.camera.theta0:g} (for reference only)"
-    save_recording(args.out, rec, note)
-    print(f"recorded {rec.t.size} frames over {rec.duration:.2f} s to {args.out}")
+    save_recording(args.out, rec, note + (f"; {dropped}" if dropped else ""))
+    print(f"recorded {rec.t.size} frames over {rec.duration:.2f} s to {args.out}"
+          + (f" ({dropped})" if dropped else ""))
     return 0
 
 

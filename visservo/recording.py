@@ -116,7 +116,7 @@ def recording_from_frames(frames: list[tuple[float, ...]], source: str = "teach"
     if starts.size == 0 or (stops - starts).max() < MIN_ROWS:
         raise ConfigError(f"{source}: the camera saw the robot in {int(seen.sum())} frames "
                           f"(at most {int((stops - starts).max(initial=0))} in a row); at "
-                          f"least {MIN_ROWS} in a row are needed (drive it inside the view)")
+                          f"least {MIN_ROWS} in a row are needed (drive it inside the field of view)")
     k = int(np.argmax(stops - starts))
     a = np.array(frames[starts[k]:stops[k]], dtype=float)
     note = ""
@@ -168,30 +168,25 @@ def parse_drive(text: str) -> list[tuple[float, float, float]]:
     return segs
 
 
-def teach(cfg, segments: list[tuple[float, float, float]]) -> Recording:
+def teach(cfg, segments: list[tuple[float, float, float]]) -> tuple[Recording, str]:
     """Drive the robot open loop through the segments from cfg.robot's pose; the camera
     (cfg.vision: noise, quantisation; frame rate sim.control_rate, default 30 Hz) records
-    what it sees. Frames without the robot in view are left out."""
+    what it sees. As in the web app, if the robot leaves the view the longest stretch in
+    view is kept; the note says so (see recording_from_frames)."""
     from visservo.vision import VisionSensor
 
     cam = cfg.camera
     rate = cfg.sim.control_rate if cfg.sim.control_rate > 0 else 30.0
     sensor = VisionSensor(cfg.vision)
     X, Y, th = cfg.robot.x, cfg.robot.y, cfg.robot.theta
-    ts, rows, t = [], [], 0.0
+    frames, t = [], 0.0
     for v, w, dur in segments:
         for _ in range(max(1, round(dur * rate))):
             meas = sensor.measure(cam, X, Y, th, t, (v, w))
-            if meas[0] == 1:  # loop.MEAS_MEASURED
-                ts.append(t)
-                rows.append(meas[1:4])
+            frames.append((t, *meas[:4]))
             X, Y, th = _arc(X, Y, th, v, w, 1.0 / rate)
             t += 1.0 / rate
-    if len(rows) < MIN_ROWS:
-        raise ConfigError(f"teach: the camera saw the robot in {len(rows)} frames; drive it "
-                          "inside the field of view")
-    a = np.array(rows)
-    return Recording(np.array(ts) - ts[0], a[:, 0], a[:, 1], a[:, 2])
+    return recording_from_frames(frames, "teach")
 
 
 def _arc(X: float, Y: float, th: float, v: float, w: float, dt: float):
