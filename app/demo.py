@@ -233,7 +233,7 @@ class Demo:
     def _wire_teach(self) -> None:
         g = self.gui
         g.teach.on_update(self._on_teach)
-        g.pendant.on_click(lambda e: self._pendant(PENDANT[e.target.value][1]))
+        g.pendant.on_click(lambda e: self._pendant(PENDANT.get(e.target.value, ("", ""))[1]))
         for action, command in g.keys.items():
             command.on_trigger(functools.partial(lambda a, _e: self._pendant(a), action))
         g.drive_v.on_update(self._on_drive)
