@@ -309,15 +309,19 @@ def preset_description(name: str) -> str:
     return str(preset_data(name).pop("description", ""))
 
 
-def file_data(path: str | Path) -> dict[str, Any]:
+def read_text_file(path: str | Path, what: str) -> str:
+    """A UTF-8 file's text; a one-line ConfigError naming what (e.g. "config file")."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        return p.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ConfigError(f"config file {str(p)!r} does not exist") from None
+        raise ConfigError(f"{what} {str(p)!r} does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"config file {str(p)!r} cannot be read: {exc}") from None
-    return _read_toml(text, f"config file {p}")
+        raise ConfigError(f"{what} {str(p)!r} cannot be read: {exc}") from None
+
+
+def file_data(path: str | Path) -> dict[str, Any]:
+    return _read_toml(read_text_file(path, "config file"), f"config file {Path(path)}")
 
 
 def merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:

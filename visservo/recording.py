@@ -22,7 +22,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from visservo.camera import image_to_world
-from visservo.config import CameraConfig, ConfigError
+from visservo.config import CameraConfig, ConfigError, read_text_file
 
 COLUMNS = ("t", "m1", "m2", "theta")
 MIN_ROWS = 8
@@ -43,14 +43,7 @@ class Recording:
 
 def load_recording(path: str | Path) -> Recording:
     """Read and check a recording; a ConfigError names what is wrong."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"recording {str(p)!r} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"recording {str(p)!r} cannot be read: {exc}") from None
-    return parse_recording(text, f"recording {p}")
+    return parse_recording(read_text_file(path, "recording"), f"recording {Path(path)}")
 
 
 def parse_recording(text: str, source: str = "recording") -> Recording:
